@@ -1,0 +1,1 @@
+"""Pure control core: numpy and stdlib only; no clock, socket, thread or logging config."""
