@@ -56,3 +56,16 @@ class SessionError(WavepeerError):
 
 class RecordingError(WavepeerError):
     """A recording file is missing, malformed or of an unknown schema."""
+
+
+class NetemOptionError(NetemSpecError):
+    """One option of the short netem form (delay=, loss=, ...) is invalid.
+
+    `option` is the keyword name (e.g. "jitter") so that a CLI can point at the flag
+    (`click.BadParameter(err.message, param_hint="--jitter")`).
+    """
+
+    def __init__(self, option: str, message: str) -> None:
+        self.option = option
+        self.message = message
+        super().__init__(f"{option}: {message}")

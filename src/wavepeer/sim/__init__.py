@@ -1,0 +1,1 @@
+"""Virtual-time simulation: the core's peer worlds stepped in lockstep with simulated links."""
