@@ -99,7 +99,9 @@ class PhysicalParams:
     force_limit: float = 9.0
     # Optional rigid enclosure along x: (left wall, right wall) positions in m.
     walls: tuple[float, float] | None = None
-    human_force: float = 3.0  # F_h1 (N), along +x
+    human_force: float = 3.0  # F_h1 (N), along +push_axis
+    # Axis (0 = x, 1 = y, 2 = z) along which the scene is laid out and pushed (< dof).
+    push_axis: int = 0
 
     def __post_init__(self) -> None:
         _positive("m_O", self.m_O)
@@ -110,6 +112,8 @@ class PhysicalParams:
             _non_negative("r_tip", self.r_tip)
         if not math.isfinite(self.human_force):
             raise ConfigError(f"human_force must be finite, got {self.human_force!r}")
+        if self.push_axis not in (0, 1, 2):
+            raise ConfigError(f"push_axis must be 0, 1 or 2, got {self.push_axis!r}")
         if self.walls is not None:
             lo, hi = self.walls
             if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):

@@ -11,7 +11,7 @@ from dataclasses import replace
 from wavepeer.core.params import ControlParams, PhysicalParams, WaveLinkParams
 from wavepeer.core.samples import CH_OBJECT, CH_PROXY_OF_RECEIVER, CH_PROXY_OF_SENDER
 from wavepeer.core.world import BodySpec, ContactSpec, EndpointSpec, EndpointKind, WorldSpec
-from wavepeer.errors import StabilityError
+from wavepeer.errors import ConfigError, StabilityError
 
 _DEVICE_ENDPOINT: dict[str, EndpointKind] = {
     "observer": "observer",
@@ -19,9 +19,23 @@ _DEVICE_ENDPOINT: dict[str, EndpointKind] = {
     "velocity": "velocity",
 }
 
-# Largest N for which Experiment I stays stable at 1 kHz with average-position
-# scaling, measured with this simulator (`benchmarks/bench_core.py --stability-bound`).
-MAX_STABLE_PEERS_1KHZ = 11
+# Stability margin of an object copy under the explicit integrator: dt * c / m, with c the
+# total damping its object links present (each acts like B_T*b / (b + B_T + K_T*dt)) and m
+# its mass m_O/N. The largest margin that still runs depends on how often fresh waves
+# arrive (a zero-order hold filters the fast loop). Measured with this simulator by
+# bisecting m_O at zero delay (benchmarks/stability_bound.py), then rounded to what the
+# N-peer runs confirm: with 128 Hz packets N = 11 runs and N = 12 diverges (margin 1.75 vs
+# 1.90); with packets every step N = 2 runs and N = 3 diverges (0.32 vs 0.48).
+# Keys: packet interval in control steps (ceil(f_ctrl/f_pkt)); larger intervals use the last.
+MAX_COPY_MARGIN: dict[int, float] = {1: 0.40, 2: 0.99, 3: 1.30, 4: 1.30, 5: 1.80}
+
+
+def max_copy_margin(packet_interval_steps: int) -> float:
+    keys = sorted(MAX_COPY_MARGIN)
+    for k in keys:
+        if packet_interval_steps <= k:
+            return MAX_COPY_MARGIN[k]
+    return MAX_COPY_MARGIN[keys[-1]]
 
 
 def object_edges(control: ControlParams) -> list[tuple[int, int]]:
@@ -51,23 +65,32 @@ def object_link_scale(control: ControlParams) -> dict[tuple[int, int], float]:
     return {(i, j): float(max(degree[i], degree[j])) for i, j in edges}
 
 
-def check_stability(control: ControlParams, phys: PhysicalParams) -> None:
-    """Refuse configurations beyond the stability bound of the explicit integrator.
-
-    The bound scales with the control rate: what diverges is dt * (coupling) / (copy
-    mass), and the copy mass shrinks as 1/N while the scaled coupling stays constant.
-    """
+def copy_margin(control: ControlParams, phys: PhysicalParams) -> float:
+    """Largest dt * c_links / m over the object copies (see MAX_COPY_MARGIN)."""
     if control.scenario != "cooperative":
-        return
-    bound = int(MAX_STABLE_PEERS_1KHZ * control.control_rate_hz / 1000) if control.control_rate_hz < 1000 \
-        else MAX_STABLE_PEERS_1KHZ * control.control_rate_hz // 1000
-    default_mass = PhysicalParams().m_O
-    bound = max(2, int(bound * phys.m_O / default_mass))
-    if control.n_peers > bound:
+        return 0.0
+    dt = control.dt
+    total: dict[int, float] = {}
+    for (i, j), scale in object_link_scale(control).items():
+        link = phys.object_link.scaled(scale)
+        c = link.B_T * link.b / (link.b + link.B_T + link.K_T * dt)
+        total[i] = total.get(i, 0.0) + c
+        total[j] = total.get(j, 0.0) + c
+    m = phys.m_O / control.n_peers
+    return max(total.values()) * dt / m
+
+
+def check_stability(control: ControlParams, phys: PhysicalParams) -> None:
+    """Refuse configurations beyond the measured stability bound of the explicit integrator."""
+    margin = copy_margin(control, phys)
+    bound = max_copy_margin(control.packet_interval_steps)
+    if margin > bound:
         raise StabilityError(
-            f"n_peers={control.n_peers} is beyond the measured stability bound of {bound} peers "
-            f"at {control.control_rate_hz} Hz with m_O={phys.m_O} kg (object copies of m_O/N diverge "
-            "under the explicit integrator); raise the control rate or lower n_peers"
+            f"n_peers={control.n_peers}, m_O={phys.m_O} kg at {control.control_rate_hz} Hz control / "
+            f"{control.packet_rate_hz} Hz packets is beyond the measured stability bound: object copies "
+            f"of {phys.m_O / control.n_peers:.4g} kg give dt*c/m = {margin:.3f} > {bound} (with the "
+            "paper's parameters N = 11 is the most peers at 128 Hz packets, N = 2 with a packet every "
+            "step); raise the control rate or m_O, or lower n_peers or the object-link gains"
         )
 
 
@@ -90,8 +113,15 @@ def build_worlds(control: ControlParams, phys: PhysicalParams | None = None) -> 
     peers = list(range(1, n + 1))
     r = phys.tip_radius(d)
 
+    if phys.push_axis >= d:
+        raise ConfigError(f"push_axis={phys.push_axis} needs dof > {phys.push_axis}, got dof={d}")
+    if phys.walls is not None and phys.push_axis != 0:
+        raise ConfigError("enclosure walls are along x: use push_axis=0 with walls")
+
     def pos(x: float) -> tuple[float, ...]:
-        return (x,) + (0.0,) * (d - 1)
+        v = [0.0] * d
+        v[phys.push_axis] = x
+        return tuple(v)
 
     edges = object_edges(control) if control.scenario == "cooperative" else []
     scales = object_link_scale(control) if edges else {}
@@ -166,8 +196,9 @@ def build_worlds(control: ControlParams, phys: PhysicalParams | None = None) -> 
 
 def human_force(control: ControlParams, phys: PhysicalParams, peer: int) -> tuple[float, ...]:
     """The experiments' constant human force: F_h1 along +x, nothing for the others."""
-    f = phys.human_force if peer == 1 else 0.0
-    return (f,) + (0.0,) * (control.dof - 1)
+    v = [0.0] * control.dof
+    v[phys.push_axis] = phys.human_force if peer == 1 else 0.0
+    return tuple(v)
 
 
 def with_link(phys: PhysicalParams, kind: str, link: WaveLinkParams) -> PhysicalParams:

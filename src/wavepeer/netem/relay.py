@@ -14,6 +14,7 @@ the measurements behind this choice.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import heapq
 import itertools
 import os
@@ -22,14 +23,14 @@ import socket
 import threading
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field, is_dataclass
+from dataclasses import asdict, dataclass, field
 from types import TracebackType
 from typing import Any, Self
 
 import structlog
 
 from wavepeer.errors import ConfigError, TransportError
-from wavepeer.netem.model import NetemModel, flip_bit
+from wavepeer.netem.model import NetemModel, derive_seed, flip_bit
 from wavepeer.netem.spec import NetemSpec
 from wavepeer.netem.timing import DEFAULT_SPIN_NS, DelayRecorder, configure_realtime_thread
 from wavepeer.transport.base import Address, format_address, parse_address
@@ -81,12 +82,7 @@ class _Route:
 
 
 def _model_stats(model: NetemModel) -> dict[str, Any]:
-    st = model.stats
-    if is_dataclass(st) and not isinstance(st, type):
-        return asdict(st)
-    if isinstance(st, dict):
-        return dict(st)
-    return {k: getattr(st, k) for k in dir(st) if not k.startswith("_")}
+    return asdict(model.stats)
 
 
 class Relay:
@@ -96,7 +92,7 @@ class Relay:
     dropped and counted as `overflow`, never queued without bound). `spin_ns` is how long
     before a due time the engine stops sleeping and spins; `realtime` asks for SCHED_FIFO
     and 1 ns timer slack for the engine thread (falls back quietly when not permitted).
-    Route i gets the model seed `seed + i`, so a run is reproducible route by route.
+    Route i gets the model seed `derive_seed(seed, "route", i)`: reproducible route by route.
     """
 
     def __init__(
@@ -149,7 +145,12 @@ class Relay:
                 sock = _bind_udp(cfg.listen)
                 name = sock.getsockname()
                 routes.append(
-                    _Route(cfg, sock, NetemModel(cfg.spec, self.seed + i), (str(name[0]), int(name[1])))
+                    _Route(
+                        cfg,
+                        sock,
+                        NetemModel(cfg.spec, derive_seed(self.seed, "route", i)),
+                        (str(name[0]), int(name[1])),
+                    )
                 )
         except BaseException:
             for r in routes:
@@ -164,7 +165,7 @@ class Relay:
         self._t_stop = self._cpu_stop = None
         self._thread = threading.Thread(target=self._engine, name="wavepeer-relay", daemon=True)
         self._thread.start()
-        _log.info("relay started", routes=[r.cfg.label for r in routes])
+        _log.debug("relay started", routes=[r.cfg.label for r in routes])
 
     async def stop(self) -> None:
         """Stop the engine, close the sockets; datagrams still pending are counted `discarded`."""
@@ -173,10 +174,8 @@ class Relay:
             return
         self._stopping = True
         if self._wake_w is not None:
-            try:
+            with contextlib.suppress(OSError):
                 self._wake_w.send(b"x")
-            except OSError:
-                pass
         await asyncio.get_running_loop().run_in_executor(None, thread.join, 5.0)
         self._thread = None
         self._t_stop = time.monotonic()
@@ -192,7 +191,7 @@ class Relay:
             if s is not None:
                 s.close()
         self._wake_r = self._wake_w = None
-        _log.info("relay stopped")
+        _log.debug("relay stopped")
 
     async def __aenter__(self) -> Self:
         await self.start()
@@ -259,10 +258,8 @@ class Relay:
             if not ready:
                 continue
             if wake in ready:
-                try:
+                with contextlib.suppress(OSError):
                     wake.recv(64)
-                except OSError:
-                    pass
                 ready = [s for s in ready if s is not wake]
             if ready:
                 self._receive(ready, by_fd)
@@ -292,7 +289,10 @@ class Relay:
         if (not heap or heap[0][0] > due) and due <= time.monotonic_ns():
             self._send(route, payload, due)
             return
-        if len(heap) >= self.capacity or self._pending_bytes + len(payload) > self.max_pending_bytes:
+        if (
+            len(heap) >= self.capacity
+            or self._pending_bytes + len(payload) > self.max_pending_bytes
+        ):
             route.overflow += 1
             return
         heapq.heappush(heap, (due, next(self._seq), payload, route))
@@ -329,8 +329,18 @@ class Relay:
         """
         routes_out: list[dict[str, Any]] = []
         total_err = DelayRecorder(1)
-        keys = ("received", "forwarded", "dropped", "duplicated", "reordered", "corrupted",
-                "overflow", "send_errors", "receive_errors", "discarded")
+        keys = (
+            "received",
+            "forwarded",
+            "dropped",
+            "duplicated",
+            "reordered",
+            "corrupted",
+            "overflow",
+            "send_errors",
+            "receive_errors",
+            "discarded",
+        )
         totals = dict.fromkeys(keys, 0)
         for r in self._routes:
             ms = _model_stats(r.model)

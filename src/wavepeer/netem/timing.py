@@ -25,11 +25,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-import structlog
-
 from wavepeer.errors import ConfigError
-
-_log = structlog.get_logger("wavepeer.netem.timing")
 
 Address = tuple[str, int]
 
@@ -40,7 +36,9 @@ p99 error in tens of microseconds at a fraction of the CPU a 0.5 ms margin costs
 _PR_SET_TIMERSLACK = 29
 
 
-def configure_realtime_thread(*, fifo_priority: int | None = 10, timer_slack_ns: int = 1) -> dict[str, Any]:
+def configure_realtime_thread(
+    *, fifo_priority: int | None = 10, timer_slack_ns: int = 1
+) -> dict[str, Any]:
     """Tune the *calling* thread for timing; every step falls back quietly.
 
     Returns what was achieved ({"sched_fifo": bool, "timer_slack_ns": int | None}) so the
@@ -61,7 +59,6 @@ def configure_realtime_thread(*, fifo_priority: int | None = 10, timer_slack_ns:
             got["sched_fifo"] = True
         except (OSError, AttributeError, ValueError):
             pass
-    _log.debug("timing thread configured", **got)
     return got
 
 
@@ -126,8 +123,9 @@ class DelayRecorder:
 
         out: dict[str, float | int] = {"samples": self.count}
         if self.count == 0:
-            out.update(p50=0.0, p99=0.0, p999=0.0, max=0.0, mean_signed=0.0,
-                       min_signed=0.0, max_signed=0.0)
+            out.update(
+                p50=0.0, p99=0.0, p999=0.0, max=0.0, mean_signed=0.0, min_signed=0.0, max_signed=0.0
+            )
             return out
         # Copy first: a buffer view would stop the writer thread from growing the array.
         snap = bytes(self._samples)

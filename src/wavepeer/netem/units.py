@@ -88,10 +88,10 @@ def parse_duration_ns(text: str, *, default_unit: str | None = "ms", what: str =
 def parse_percent(text: str, *, what: str = "percentage") -> float:
     """Parse "1%", "0.5%" or a bare "1" (a percentage, as tc reads it) into a probability 0..1."""
     raw = text.strip()
-    body = raw[:-1] if raw.endswith("%") else raw
-    value, rest = _split(body, what)
-    if rest:
+    m = _NUMBER.match(raw[:-1] if raw.endswith("%") else raw)
+    if m is None or m.group("unit"):
         raise NetemSpecError(f"bad {what} {text!r}: expected a percentage like 1% or 0.5%")
+    value = Fraction(m.group("num"))
     if not 0 <= value <= 100:
         raise NetemSpecError(f"bad {what} {text!r}: must lie between 0% and 100%")
     return float(value / 100)
@@ -102,7 +102,9 @@ def parse_rate_bps(text: str, *, what: str = "rate") -> int:
     value, unit = _split(text, what)
     scale = _BITS_PER.get(unit.lower()) if unit else 1
     if scale is None:
-        raise NetemSpecError(f"bad {what} {text!r}: unknown unit {unit!r} (use bit, kbit, mbit, gbit or kbps...)")
+        raise NetemSpecError(
+            f"bad {what} {text!r}: unknown unit {unit!r} (use bit, kbit, mbit, gbit or kbps...)"
+        )
     bps = round(value * scale)
     if bps < 1:
         raise NetemSpecError(f"bad {what} {text!r}: must be at least 1 bit/s")

@@ -201,34 +201,47 @@ def constant_links(control: ControlParams, delay_ns: int | Mapping[tuple[int, in
 class _BatchHistory:
     """Every packet one directed pair sent, as arrays over runs, for gathering by delay."""
 
-    def __init__(self, latency: NDArray[np.int64]) -> None:
+    def __init__(self, latency: NDArray[np.int64], max_packets: int) -> None:
         self.latency = latency
-        self.steps: list[int] = []
-        self.samples: list[WaveSample] = []
+        self.steps = np.zeros(max_packets, np.int64)
+        self.count = 0
+        self.template: WaveSample | None = None
+        self.values: NDArray[np.float64] | None = None  # (packet, field, run)
         self.current = np.full(latency.shape, -1, np.int64)
         self.runs = np.arange(latency.shape[0])
+        self.max_packets = max_packets
+
+    def append(self, n: int, sample: WaveSample) -> None:
+        flat = [v for ch in sample.channels for part in (ch.u, ch.U, ch.E) for v in part]
+        if self.values is None:
+            self.template = sample
+            self.values = np.zeros((self.max_packets, len(flat), self.latency.shape[0]))
+        self.values[self.count] = flat
+        self.steps[self.count] = n
+        self.count += 1
 
     def due(self, n: int) -> WaveSample | None:
         """The newest packet due at step n for each run, or None when nothing changed."""
-        if not self.steps:
+        if self.count == 0 or self.values is None or self.template is None:
             return None
-        idx = np.searchsorted(np.asarray(self.steps), n - self.latency, side="right") - 1
+        idx = np.searchsorted(self.steps[: self.count], n - self.latency, side="right") - 1
         if np.array_equal(idx, self.current):
             return None
         self.current = idx
         got = idx >= 0
-        safe = np.where(got, idx, 0)
-        first = self.samples[0]
+        rows = self.values[np.where(got, idx, 0), :, self.runs]  # (run, field)
+        rows = np.where(got[:, None], rows, 0.0).T  # (field, run)
         chans = []
-        for c, ch in enumerate(first.channels):
-            def gather(field_index: int, axis: int, c: int = c) -> NDArray[np.float64]:
-                vals = np.stack([s.channels[c][field_index][axis] for s in self.samples])
-                return np.where(got, vals[safe, self.runs], 0.0)
+        k = 0
+        for ch in self.template.channels:
             d = len(ch.u)
-            chans.append(ChannelSample(ch.channel, tuple(gather(1, a) for a in range(d)),
-                                       tuple(gather(2, a) for a in range(d)),
-                                       tuple(gather(3, a) for a in range(d))))
-        return WaveSample(first.sender, first.receiver, idx, n, tuple(chans))  # type: ignore[arg-type]
+            u = tuple(rows[k + a] for a in range(d))
+            U = tuple(rows[k + d + a] for a in range(d))
+            E = tuple(rows[k + 2 * d + a] for a in range(d))
+            k += 3 * d
+            chans.append(ChannelSample(ch.channel, u, U, E))
+        t = self.template
+        return WaveSample(t.sender, t.receiver, idx, n, tuple(chans))  # type: ignore[arg-type]
 
 
 @dataclass
@@ -258,7 +271,8 @@ def run_batch(
     worlds = [PeerWorld(s, batch=B) for s in specs]
     N = n_steps(duration_s, control)
     lat = np.asarray([latency_steps(int(d), control.dt_ns) for d in delays], dtype=np.int64)
-    hist = {(i, j): _BatchHistory(lat) for i in range(1, control.n_peers + 1)
+    max_packets = len(packet_steps_until(N, control)) + 1
+    hist = {(i, j): _BatchHistory(lat, max_packets) for i in range(1, control.n_peers + 1)
             for j in range(1, control.n_peers + 1) if i != j}
     forces = {s.peer: human_force(control, phys, s.peer) for s in specs}
     state_rows: list[list[list[Any]]] = [[] for _ in worlds]
@@ -274,9 +288,7 @@ def run_batch(
             out = w.step(n, forces[w.peer])
             step_rows[wi].append(_step_row(w))
             for sample in out:
-                h = hist[(sample.sender, sample.receiver)]
-                h.steps.append(n)
-                h.samples.append(sample)
+                hist[(sample.sender, sample.receiver)].append(n, sample)
     for wi, w in enumerate(worlds):
         state_rows[wi].append(_state_row(w))
     traces = Traces(control.dt)

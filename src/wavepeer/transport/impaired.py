@@ -12,12 +12,11 @@ from __future__ import annotations
 
 import asyncio
 import time
-import zlib
 from collections.abc import Mapping
 from typing import Any, Literal
 
 from wavepeer.errors import ConfigError, TransportError
-from wavepeer.netem.model import NetemModel, flip_bit
+from wavepeer.netem.model import LinkMatrix, NetemModel, derive_seed, flip_bit
 from wavepeer.netem.spec import NetemSpec, parse_netem
 from wavepeer.netem.timing import DEFAULT_SPIN_NS, DeliveryScheduler
 from wavepeer.transport.base import (
@@ -44,8 +43,11 @@ def _as_spec(spec: NetemSpec | str | None) -> NetemSpec:
 class ImpairedTransport(DatagramTransport):
     """Wraps `inner` (a transport or a registered name built with `inner_options`).
 
-    `spec` applies to every destination unless `specs` names one; each destination gets its
-    own model, seeded from `seed` and the destination address so runs are reproducible.
+    `spec` applies to every destination unless `specs` names one. With `links` (a
+    LinkMatrix of peer ids), this endpoint is peer `self_id` and `peer_ids` maps addresses to
+    peer ids: the link to peer d uses `links.spec(self_id, d)` and the same seed as
+    `LinkMatrix.models` (so the simulator and this transport make the same decisions).
+    Other destinations get their own model seeded from `seed` and the address.
     `max_pending` bounds datagrams waiting for their due time (beyond: dropped, counted).
     """
 
@@ -57,6 +59,9 @@ class ImpairedTransport(DatagramTransport):
         spec: NetemSpec | str | None = None,
         *,
         specs: Mapping[Address | str, NetemSpec | str] | None = None,
+        links: LinkMatrix | None = None,
+        self_id: int = 0,
+        peer_ids: Mapping[Address | str, int] | None = None,
         seed: int = 0,
         timing: Timing = "loop",
         spin_ns: int = DEFAULT_SPIN_NS,
@@ -81,6 +86,13 @@ class ImpairedTransport(DatagramTransport):
         self.specs: dict[Address, NetemSpec] = {
             parse_address(k): _as_spec(v) for k, v in (specs or {}).items()
         }
+        self.links = links
+        self.self_id = self_id
+        self.peer_ids: dict[Address, int] = {
+            parse_address(k): v for k, v in (peer_ids or {}).items()
+        }
+        if links is None and self.peer_ids:
+            raise ConfigError("peer_ids only make sense with links (a LinkMatrix)")
         self.seed = seed
         self.timing: Timing = timing
         self.max_pending = max_pending
@@ -105,7 +117,9 @@ class ImpairedTransport(DatagramTransport):
                 raise TransportError(
                     f"timing='thread' needs a transport with raw_sendto (udp), not {self.inner.name!r}"
                 )
-            self._scheduler = DeliveryScheduler(raw, spin_ns=self._spin_ns, capacity=self.max_pending)
+            self._scheduler = DeliveryScheduler(
+                raw, spin_ns=self._spin_ns, capacity=self.max_pending
+            )
             self._scheduler.start()
         self._open = True
 
@@ -132,8 +146,18 @@ class ImpairedTransport(DatagramTransport):
         key = (addr[0], addr[1])
         m = self._models.get(key)
         if m is None:
-            seed = (self.seed * 1_000_003 + zlib.crc32(format_address(key).encode())) & 0x7FFFFFFF
-            m = NetemModel(self.specs.get(key, self.spec), seed)
+            peer = self.peer_ids.get(key)
+            if key in self.specs:
+                spec = self.specs[key]
+            elif self.links is not None:
+                spec = self.links.default if peer is None else self.links.spec(self.self_id, peer)
+            else:
+                spec = self.spec
+            if self.links is not None and peer is not None:
+                seed = derive_seed(self.seed, "link", self.self_id, peer)
+            else:
+                seed = derive_seed(self.seed, "addr", format_address(key))
+            m = NetemModel(spec, seed)
             self._models[key] = m
         return m
 

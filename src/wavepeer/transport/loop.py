@@ -44,7 +44,7 @@ def install_best_loop() -> str:
 
 
 def loop_name(loop: asyncio.AbstractEventLoop) -> str:
-    """"uvloop" or "asyncio": for logs and benchmark tables."""
+    """ "uvloop" or "asyncio": for logs and benchmark tables."""
     return "uvloop" if type(loop).__module__.startswith("uvloop") else "asyncio"
 
 

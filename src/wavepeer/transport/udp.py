@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import socket
 import time
+from collections.abc import Callable
 
 import structlog
 
@@ -69,6 +70,7 @@ class UdpTransport(DatagramTransport):
         self._sock: socket.socket | None = None
         self._transport: asyncio.DatagramTransport | None = None
         self._addr: Address | None = None
+        self._buffered: Callable[[], int] | None = None
 
     def _make_socket(self) -> socket.socket:
         host, port = self._bind
@@ -104,6 +106,8 @@ class UdpTransport(DatagramTransport):
             raise TransportError(f"cannot open UDP endpoint: {e}") from e
         self._sock = sock
         self._transport = transport
+        # Both loops buffer when the kernel refuses; typeshed lacks the method on datagrams.
+        self._buffered = getattr(transport, "get_write_buffer_size", None)
         name = sock.getsockname()
         self._addr = (str(name[0]), int(name[1]))
         self._open = True
@@ -132,7 +136,7 @@ class UdpTransport(DatagramTransport):
         if tr is None or tr.is_closing():
             self._stats.dropped += 1
             return
-        if tr.get_write_buffer_size() > self._max_buffer:
+        if self._buffered is not None and self._buffered() > self._max_buffer:
             self._stats.dropped += 1
             return
         try:

@@ -449,7 +449,7 @@ def _encode_wave(p: WavePacket, key: bytes | None) -> bytes:
         finite = _isfinite(sum(flat)) or all(map(_isfinite, flat))
         e_min = min(lay.energies(flat), default=0.0)
         unique = len(set(flat[:: lay.stride])) == n
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise EncodeError(f"channels must be ChannelSample of real scalars: {exc}") from None
     if not finite:
         raise EncodeError("per-axis values must be finite (no NaN or infinity)")

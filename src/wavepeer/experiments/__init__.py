@@ -1,0 +1,1 @@
+"""The paper's experiments on the lockstep simulator: metrics, sweeps, recordings, claims."""
