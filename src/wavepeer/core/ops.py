@@ -8,9 +8,23 @@ holding one value per run (batched sweeps). IEEE arithmetic makes both bit-ident
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
+
+
+class Ops(Protocol):
+    """What the world needs beyond + - * /."""
+
+    batched: bool
+
+    def where(self, cond: Any, a: Any, b: Any) -> Any: ...
+
+    def maximum(self, a: Any, b: Any) -> Any: ...
+
+    def sqrt(self, a: Any) -> Any: ...
+
+    def any_true(self, cond: Any) -> bool: ...
 
 
 class FloatOps:
@@ -26,7 +40,9 @@ class FloatOps:
     def maximum(a: Any, b: Any) -> Any:
         return a if a >= b else b
 
-    sqrt = staticmethod(math.sqrt)
+    @staticmethod
+    def sqrt(a: Any) -> Any:
+        return math.sqrt(a)
 
     @staticmethod
     def any_true(cond: Any) -> bool:
@@ -37,15 +53,23 @@ class ArrayOps:
     """Vector primitives: one value per run in a numpy array."""
 
     batched = True
-    where = staticmethod(np.where)
-    maximum = staticmethod(np.maximum)
-    sqrt = staticmethod(np.sqrt)
+
+    @staticmethod
+    def where(cond: Any, a: Any, b: Any) -> Any:
+        return np.where(cond, a, b)
+
+    @staticmethod
+    def maximum(a: Any, b: Any) -> Any:
+        return np.maximum(a, b)
+
+    @staticmethod
+    def sqrt(a: Any) -> Any:
+        return np.sqrt(a)
 
     @staticmethod
     def any_true(cond: Any) -> bool:
         return bool(np.any(cond))
 
 
-Ops = type[FloatOps] | type[ArrayOps]
-FLOAT_OPS: Ops = FloatOps
-ARRAY_OPS: Ops = ArrayOps
+FLOAT_OPS: Ops = FloatOps()
+ARRAY_OPS: Ops = ArrayOps()

@@ -139,18 +139,16 @@ class PhysicalParams:
         `b`, `K_T`, `B_T` set both link kinds; `object_b`, `proxy_K_T`, ... one kind;
         `K_VC`, `B_VC` the contacts; `m_HD`, `b_HD` the default device.
         """
-        link_fields = {"b", "K_T", "B_T"}
-        if name in link_fields:
-            return replace(
-                self,
-                object_link=replace(self.object_link, **{name: value}),
-                proxy_link=replace(self.proxy_link, **{name: value}),
-            )
+        if name in ("b", "K_T", "B_T"):
+            return replace(self, object_link=_set_link(self.object_link, name, value),
+                           proxy_link=_set_link(self.proxy_link, name, value))
         for kind in ("object", "proxy"):
             prefix = kind + "_"
-            if name.startswith(prefix) and name[len(prefix) :] in link_fields:
-                attr = kind + "_link"
-                return replace(self, **{attr: replace(getattr(self, attr), **{name[len(prefix) :]: value})})
+            if name.startswith(prefix) and name[len(prefix):] in ("b", "K_T", "B_T"):
+                field_name = name[len(prefix):]
+                if kind == "object":
+                    return replace(self, object_link=_set_link(self.object_link, field_name, value))
+                return replace(self, proxy_link=_set_link(self.proxy_link, field_name, value))
         if name == "K_VC":
             return replace(self, contact=replace(self.contact, K=value))
         if name == "B_VC":
@@ -159,9 +157,27 @@ class PhysicalParams:
             return replace(self, device=replace(self.device, mass=value))
         if name == "b_HD":
             return replace(self, device=replace(self.device, damping=value))
-        if name in {"m_O", "b_O", "cube_half_width", "r_tip", "force_limit", "human_force"}:
-            return replace(self, **{name: value})
+        if name == "m_O":
+            return replace(self, m_O=value)
+        if name == "b_O":
+            return replace(self, b_O=value)
+        if name == "cube_half_width":
+            return replace(self, cube_half_width=value)
+        if name == "r_tip":
+            return replace(self, r_tip=value)
+        if name == "force_limit":
+            return replace(self, force_limit=value)
+        if name == "human_force":
+            return replace(self, human_force=value)
         raise ConfigError(f"unknown parameter {name!r}; known: {', '.join(sorted(PARAM_NAMES))}")
+
+
+def _set_link(link: WaveLinkParams, name: str, value: float) -> WaveLinkParams:
+    if name == "b":
+        return replace(link, b=value)
+    if name == "K_T":
+        return replace(link, K_T=value)
+    return replace(link, B_T=value)
 
 
 PARAM_NAMES = frozenset(

@@ -6,11 +6,16 @@ the same parameters, so the initial conditions are common knowledge (physics.md)
 
 from __future__ import annotations
 
-from dataclasses import replace
-
-from wavepeer.core.params import ControlParams, PhysicalParams, WaveLinkParams
+from wavepeer.core.params import ControlParams, PhysicalParams
 from wavepeer.core.samples import CH_OBJECT, CH_PROXY_OF_RECEIVER, CH_PROXY_OF_SENDER
-from wavepeer.core.world import BodySpec, ContactSpec, EndpointSpec, EndpointKind, WorldSpec
+from wavepeer.core.world import (
+    BodySpec,
+    ContactKind,
+    ContactSpec,
+    EndpointKind,
+    EndpointSpec,
+    WorldSpec,
+)
 from wavepeer.errors import ConfigError, StabilityError
 
 _DEVICE_ENDPOINT: dict[str, EndpointKind] = {
@@ -163,6 +168,7 @@ def build_worlds(control: ControlParams, phys: PhysicalParams | None = None) -> 
         for ia, ta in enumerate(tips):
             for tb in tips[ia + 1:]:
                 a, b = ta, tb
+                kind: ContactKind
                 if d == 1:
                     xa, xb = bodies[a].x0[0], bodies[b].x0[0]
                     if xb < xa or (xb == xa and bodies[b].owner < bodies[a].owner):
@@ -199,8 +205,3 @@ def human_force(control: ControlParams, phys: PhysicalParams, peer: int) -> tupl
     v = [0.0] * control.dof
     v[phys.push_axis] = phys.human_force if peer == 1 else 0.0
     return tuple(v)
-
-
-def with_link(phys: PhysicalParams, kind: str, link: WaveLinkParams) -> PhysicalParams:
-    """A copy with one link kind's parameters replaced (`object` or `proxy`)."""
-    return replace(phys, **{f"{kind}_link": link})

@@ -12,7 +12,7 @@ for batched sweeps (see `wavepeer.core.ops`); the arithmetic is the same code ei
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -26,6 +26,7 @@ from wavepeer.errors import ConfigError
 BodyKind = Literal["device", "object", "proxy"]
 ContactKind = Literal["points", "spheres", "tip_cube", "cube_wall"]
 EndpointKind = Literal["pd", "observer", "velocity"]
+KERNELS = ("auto", "compiled", "generic")
 
 
 @dataclass(frozen=True, slots=True)
@@ -109,9 +110,34 @@ class _Endpoint:
     """Mutable state of one endpoint (per axis lists of floats or arrays)."""
 
     __slots__ = (
-        "B", "E_in", "E_out", "K", "U_in", "U_out", "U_pkt", "b", "body", "den", "E_pkt",
-        "fresh", "kind", "last_seq", "p", "rate", "root2b", "s", "seq_out", "spec", "steps_left",
-        "u_in", "u_out", "u_pkt", "x0", "E_rel", "U_rel", "F",
+        "B",
+        "E_in",
+        "E_out",
+        "E_pkt",
+        "E_rel",
+        "F",
+        "K",
+        "U_in",
+        "U_out",
+        "U_pkt",
+        "U_rel",
+        "b",
+        "body",
+        "den",
+        "fresh",
+        "kind",
+        "last_seq",
+        "p",
+        "rate",
+        "root2b",
+        "s",
+        "seq_out",
+        "spec",
+        "steps_left",
+        "u_in",
+        "u_out",
+        "u_pkt",
+        "x0",
     )
 
     def __init__(self, spec: EndpointSpec, x0: tuple[float, ...], zero: Any, dof: int, dt: float) -> None:
@@ -151,7 +177,13 @@ class _Endpoint:
 class PeerWorld:
     """The world of one peer site. See the module docstring."""
 
-    def __init__(self, spec: WorldSpec, batch: int | None = None) -> None:
+    def __init__(self, spec: WorldSpec, batch: int | None = None, kernel: str = "auto") -> None:
+        """`kernel`: "auto" (compiled on floats, generic on batches), "compiled" or "generic"
+        (this readable reference code). Both give bit-identical results."""
+        if kernel not in KERNELS:
+            raise ConfigError(f"kernel must be one of {KERNELS}, got {kernel!r}")
+        if kernel == "compiled" and batch is not None:
+            raise ConfigError("kernel='compiled' runs the float path only (batch=None)")
         self.spec = spec
         control = spec.control
         self.peer = spec.peer
@@ -193,6 +225,18 @@ class PeerWorld:
         self._next_k = 0
         self._next_packet = 0
         self.steps_done = 0
+        # The compiled kernel binds the containers above that are mutated in place (X[i],
+        # V[i], contact_force, penetration, rendered, _seq and the endpoint lists other than
+        # u_pkt/U_pkt/E_pkt/u_in/U_in): never rebind those, update them in place.
+        self._kernel: Callable[[int, Sequence[Any]], list[WaveSample]] | None = None
+        self._state_values: Callable[[], list[Any]] | None = None
+        self._step_values: Callable[[], list[Any]] | None = None
+        self.kernel = "compiled" if kernel == "compiled" or (kernel == "auto" and batch is None) \
+            else "generic"
+        if self.kernel == "compiled":
+            from wavepeer.core.kernel import compile_world
+
+            self._kernel, self._state_values, self._step_values = compile_world(self)
 
     # ---------------------------------------------------------------- packets in
     def deliver(self, sample: WaveSample) -> bool:
@@ -235,8 +279,9 @@ class PeerWorld:
     # ---------------------------------------------------------------- the step
     def step(self, n: int, human: Sequence[Any]) -> list[WaveSample]:
         """Control step n (physics.md order): reconstruct, forces, contacts, waves, send, integrate."""
+        if self._kernel is not None:
+            return self._kernel(n, human)
         ops = self.ops
-        where = ops.where
         d = self.dof
         dt = self.dt
         X = self.X
@@ -484,6 +529,33 @@ class PeerWorld:
         self.penetration[ci] = depth
 
     # ---------------------------------------------------------------- read-outs
+    def state_values(self) -> list[Any]:
+        """Every position then every velocity, body by body, axis by axis (a trace row)."""
+        if self._state_values is not None:
+            return self._state_values()
+        row: list[Any] = []
+        for xi in self.X:
+            row.extend(xi)
+        for vi in self.V:
+            row.extend(vi)
+        return row
+
+    def step_values(self) -> list[Any]:
+        """Contact forces, penetrations, rendered and human force, then each endpoint's
+        energy sum_axes (E_out - E_in): what one step produced (a trace row)."""
+        if self._step_values is not None:
+            return self._step_values()
+        row: list[Any] = list(self.contact_force)
+        row.extend(self.penetration)
+        row.extend(self.rendered)
+        row.extend(self.human)
+        for ep in self.endpoints:
+            e = ep.E_out[0] - ep.E_in[0]
+            for a in range(1, self.dof):
+                e = e + (ep.E_out[a] - ep.E_in[a])
+            row.append(e)
+        return row
+
     def link_energy_parts(self) -> dict[str, Any]:
         """Per link: this site's endpoint energy sum_axes (E_out - E_in) (J)."""
         parts: dict[str, Any] = {}

@@ -211,9 +211,10 @@ def render_markdown(groups: Mapping[str, Sequence[Row]], comparison: Sequence[Ma
         lines += ["## passive against hold (delays stable under both)", "",
                   "| scheme | stable delays | apparent mass rel. diff median / max | coherency RMS rel. diff "
                   "median / max |", "|:---|---:|---:|---:|"]
-        for c in comparison:
-            lines.append(f"| {c['scheme']}{c.get('label', '')} | {c['n']} | {_g(c['mass_median'], '.2%')} / "
-                         f"{_g(c['mass_max'], '.2%')} | {_g(c['coh_median'], '.2%')} / {_g(c['coh_max'], '.2%')} |")
+        for cmp in comparison:
+            lines.append(f"| {cmp['scheme']}{cmp.get('label', '')} | {cmp['n']} | "
+                         f"{_g(cmp['mass_median'], '.2%')} / {_g(cmp['mass_max'], '.2%')} | "
+                         f"{_g(cmp['coh_median'], '.2%')} / {_g(cmp['coh_max'], '.2%')} |")
         lines.append("")
     return "\n".join(lines)
 

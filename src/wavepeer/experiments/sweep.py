@@ -153,7 +153,7 @@ class SweepResult:
         return claims_mod.render_markdown(self.groups(), self.comparison())
 
     def to_json_dict(self) -> dict[str, Any]:
-        return json_safe({
+        out: dict[str, Any] = json_safe({
             "schema": "wavepeer.sweep/1",
             "config": self.config.as_dict(),
             "unstable_delays_ms": self.unstable(),
@@ -161,6 +161,7 @@ class SweepResult:
             "passive_vs_hold": self.comparison(),
             "rows": self.rows,
         })
+        return out
 
 
 def compare_reconstructions(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:

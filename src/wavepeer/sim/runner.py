@@ -70,26 +70,11 @@ def _step_columns(spec: WorldSpec) -> list[str]:
 
 
 def _state_row(w: PeerWorld) -> list[Any]:
-    row: list[Any] = []
-    for xi in w.X:
-        row.extend(xi)
-    for vi in w.V:
-        row.extend(vi)
-    return row
+    return w.state_values()
 
 
 def _step_row(w: PeerWorld) -> list[Any]:
-    row: list[Any] = list(w.contact_force)
-    row.extend(w.penetration)
-    row.extend(w.rendered)
-    row.extend(w.human)
-    d = w.dof
-    for ep in w.endpoints:
-        e = ep.E_out[0] - ep.E_in[0]
-        for a in range(1, d):
-            e = e + (ep.E_out[a] - ep.E_in[a])
-        row.append(e)
-    return row
+    return w.step_values()
 
 
 @dataclass
@@ -115,9 +100,9 @@ def _link_energy_columns(specs: list[WorldSpec], traces: Traces) -> None:
         for e in spec.endpoints:
             links.setdefault(e.link, []).append(f"{e.name}.energy_J")
     for link, cols in links.items():
-        total = traces.per_step[cols[0]]
+        total = np.array(traces.per_step[cols[0]], dtype=np.float64)
         for c in cols[1:]:
-            total = total + traces.per_step[c]
+            total += traces.per_step[c]
         traces.per_step[f"{link}.energy_J"] = total
 
 
@@ -127,10 +112,13 @@ def run_single(
     duration_s: float,
     links: Mapping[tuple[int, int], SimLink],
     human: Mapping[int, Sequence[float]] | None = None,
+    kernel: str = "auto",
 ) -> RunOutput:
-    """One run on Python floats; `links[(i, j)]` carries packets from peer i to peer j."""
+    """One run on Python floats; `links[(i, j)]` carries packets from peer i to peer j.
+
+    `kernel` picks `PeerWorld`'s step ("auto"/"compiled" or "generic"; bit-identical)."""
     specs = build_worlds(control, phys)
-    worlds = [PeerWorld(s) for s in specs]
+    worlds = [PeerWorld(s, kernel=kernel) for s in specs]
     N = n_steps(duration_s, control)
     forces = {s.peer: tuple(human[s.peer]) if human and s.peer in human else human_force(control, phys, s.peer)
               for s in specs}
@@ -166,7 +154,7 @@ def run_single(
     for wi, w in enumerate(worlds):
         state_rows[wi].append(_state_row(w))
     traces = Traces(control.dt)
-    traces.state["t_s"] = np.arange(N + 1) * control.dt
+    traces.state["t_s"] = np.arange(N + 1, dtype=np.float64) * np.float64(control.dt)
     for wi, spec in enumerate(specs):
         sarr = np.asarray(state_rows[wi], dtype=np.float64)
         for k, col in enumerate(_state_columns(spec)):
@@ -292,7 +280,7 @@ def run_batch(
     for wi, w in enumerate(worlds):
         state_rows[wi].append(_state_row(w))
     traces = Traces(control.dt)
-    traces.state["t_s"] = np.arange(N + 1) * control.dt
+    traces.state["t_s"] = np.arange(N + 1, dtype=np.float64) * np.float64(control.dt)
     for wi, spec in enumerate(specs):
         sarr = np.asarray(state_rows[wi], dtype=np.float64)  # (N+1, cols, B): states are arrays
         for k, col in enumerate(_state_columns(spec)):

@@ -9,6 +9,7 @@ as `error_received`) are counted, never raised into the loop.
 from __future__ import annotations
 
 import asyncio
+import ipaddress
 import socket
 import time
 from collections.abc import Callable
@@ -22,6 +23,14 @@ from wavepeer.transport.loop import install_best_loop, loop_name, new_event_loop
 __all__ = ["UdpTransport", "install_best_loop", "loop_name", "new_event_loop", "run"]
 
 _log = structlog.get_logger("wavepeer.transport.udp")
+
+
+def _is_ip_literal(host: str) -> bool:
+    try:
+        ipaddress.ip_address(host)
+    except ValueError:
+        return False
+    return True
 
 
 class _Protocol(asyncio.DatagramProtocol):
@@ -71,6 +80,7 @@ class UdpTransport(DatagramTransport):
         self._transport: asyncio.DatagramTransport | None = None
         self._addr: Address | None = None
         self._buffered: Callable[[], int] | None = None
+        self._family: int = socket.AF_INET
 
     def _make_socket(self) -> socket.socket:
         host, port = self._bind
@@ -79,6 +89,7 @@ class UdpTransport(DatagramTransport):
         except OSError as e:
             raise TransportError(f"cannot resolve bind address {host!r}: {e}") from e
         family, _, _, _, sockaddr = infos[0]
+        self._family = family
         sock = socket.socket(family, socket.SOCK_DGRAM)
         try:
             if self._reuse_port and hasattr(socket, "SO_REUSEPORT"):
@@ -139,6 +150,20 @@ class UdpTransport(DatagramTransport):
         if self._buffered is not None and self._buffered() > self._max_buffer:
             self._stats.dropped += 1
             return
+        host, port = addr[0], addr[1]
+        if not isinstance(port, int) or not 0 <= port <= 65535 or not isinstance(host, str):
+            # asyncio treats a bad address as a fatal write error and closes the transport.
+            self._stats.send_errors += 1
+            return
+        if not _is_ip_literal(host):
+            # Resolve here: a failed lookup inside the loop's sendto would be reported late
+            # (and after being counted as sent); a good one is cached by the resolver.
+            try:
+                host = socket.getaddrinfo(host, port, self._family, socket.SOCK_DGRAM)[0][4][0]
+            except OSError:
+                self._stats.send_errors += 1
+                return
+            addr = (str(host), port)
         try:
             tr.sendto(data, addr)
         except (OSError, ValueError, TypeError) as e:

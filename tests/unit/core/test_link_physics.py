@@ -30,7 +30,7 @@ def test_pd_links_passive_with_packets_every_step(scheme: str) -> None:
 
 @pytest.mark.parametrize("scheme", ["reference", "proposed"])
 def test_passive_reconstruction_is_passive_at_128hz(scheme: str) -> None:
-    delays = list(range(0, 501, 3)) + [7, 8, 15, 16, 23, 24, 31, 39, 47, 54, 55, 62, 70, 78, 86, 94, 117, 125]
+    delays = [*range(0, 501, 3), 7, 8, 15, 16, 23, 24, 31, 39, 47, 54, 55, 62, 70, 78, 86, 94, 117, 125]
     c = ControlParams(scheme=scheme, reconstruction="passive")  # type: ignore[arg-type]
     out = run_batch(c, P, 2.0, [d * MS for d in delays])
     for link, m in link_energy_min(out.traces.per_step).items():

@@ -90,9 +90,8 @@ def test_correlated_loss_keeps_its_rate() -> None:
     lost = losses(NetemSpec(loss=RandomLoss(0.05, 0.5)), n, seed=5).astype(float)
     assert abs(lost.mean() - 0.05) < 0.005
     assert abs(lag1(lost) - 0.5) < 0.03
-    assert run_lengths(lost.astype(bool)).mean() == pytest.approx(
-        2.0, rel=0.06
-    )  # 1/(1 - (a + rho))
+    stay = 0.05 * (1 - 0.5) + 0.5  # P(loss | previous lost)
+    assert run_lengths(lost.astype(bool)).mean() == pytest.approx(1 / (1 - stay), rel=0.05)
 
 
 def test_gilbert_elliott_burst_length_and_rate() -> None:

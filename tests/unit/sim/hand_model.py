@@ -77,7 +77,7 @@ def packet_steps(n_max: int) -> set[int]:
 @dataclass
 class Site:
     D: Body
-    O: Body | None
+    C: Body | None  # the cube copy
     R: Body | None  # remote dynamic proxy of the other peer
     obj: PD | None
     dev: PD | None  # device-side endpoint of this peer's proxy link (observer)
@@ -93,16 +93,16 @@ def run(scheme: str, scenario: str, delay_steps: int, steps: int) -> list[list[t
         if scenario == "cooperative":
             xd = -w if i == 1 else w
             D = Body(xd)
-            O = Body(0.0, m=m_O / 2)
+            C = Body(0.0, m=m_O / 2)
         else:
             xd = 0.0
             D = Body(xd)
-            O = None
+            C = None
         proposed = scheme == "proposed"
         xr = (w if i == 1 else -w) if scenario == "cooperative" else 0.0
         R = Body(xr) if proposed else None
-        sites.append(Site(D, O, R,
-                          PD(0.0) if O is not None else None,
+        sites.append(Site(D, C, R,
+                          PD(0.0) if C is not None else None,
                           PD(xd) if proposed else None,
                           PD(xr) if proposed else None,
                           F_h if i == 1 else 0.0))
@@ -111,7 +111,7 @@ def run(scheme: str, scenario: str, delay_steps: int, steps: int) -> list[list[t
     traces: list[list[tuple[float, ...]]] = [[], []]
 
     def state(s: Site) -> tuple[float, ...]:
-        bodies = [bd for bd in (s.D, s.O, s.R) if bd is not None]
+        bodies = [bd for bd in (s.D, s.C, s.R) if bd is not None]
         return tuple(bd.x for bd in bodies) + tuple(bd.v for bd in bodies)
 
     for n in range(steps):
@@ -130,14 +130,14 @@ def run(scheme: str, scenario: str, delay_steps: int, steps: int) -> list[list[t
         for k, s in enumerate(sites):
             traces[k].append(state(s))
         for k, s in enumerate(sites):
-            for bd in (s.D, s.O, s.R):
+            for bd in (s.D, s.C, s.R):
                 if bd is not None:
                     bd.f = 0.0
             # (3) contacts
-            if s.O is not None:
-                tip_cube(s.D, s.O)
+            if s.C is not None:
+                tip_cube(s.D, s.C)
                 if s.R is not None:
-                    tip_cube(s.R, s.O)
+                    tip_cube(s.R, s.C)
             if s.R is not None:
                 if scenario == "cooperative":
                     # D1 left of RDP21 at site 1; RDP12 left of D2 at site 2
@@ -145,8 +145,8 @@ def run(scheme: str, scenario: str, delay_steps: int, steps: int) -> list[list[t
                 else:
                     contact(s.D, s.R) if k == 0 else contact(s.R, s.D)
             # (4) waves
-            if s.obj is not None and s.O is not None:
-                s.obj.step(s.O, felt=True)
+            if s.obj is not None and s.C is not None:
+                s.obj.step(s.C, felt=True)
             if s.dev is not None:
                 s.dev.step(s.D, felt=False)
             if s.rdp is not None and s.R is not None:
@@ -165,7 +165,7 @@ def run(scheme: str, scenario: str, delay_steps: int, steps: int) -> list[list[t
                 )
                 inflight.append((n + max(1, delay_steps), 1 - k, waves))
             # (6) integrate
-            for bd in (s.D, s.O, s.R):
+            for bd in (s.D, s.C, s.R):
                 if bd is not None:
                     bd.v = bd.v + dt * bd.f / bd.m
                     bd.x = bd.x + dt * bd.v
