@@ -28,7 +28,9 @@ import numpy as np
 _ADDR = re.compile(r"netem: (\S+):(\d+) ->")
 
 
-def run_once(rate: float, delay_ms: float, seconds: float, spin_us: float, realtime: bool) -> dict[str, Any]:
+def run_once(
+    rate: float, delay_ms: float, seconds: float, spin_us: float, realtime: bool
+) -> dict[str, Any]:
     rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     rx.bind(("127.0.0.1", 0))
     rx.settimeout(0.5)
@@ -62,7 +64,9 @@ def run_once(rate: float, delay_ms: float, seconds: float, spin_us: float, realt
                 d = rx.recv(2048)
             except OSError:
                 continue
-            extra.append(time.monotonic_ns() - int.from_bytes(d[:8], "little") - int(delay_ms * 1e6))
+            extra.append(
+                time.monotonic_ns() - int.from_bytes(d[:8], "little") - int(delay_ms * 1e6)
+            )
 
     th = threading.Thread(target=receive, daemon=True)
     th.start()
@@ -77,7 +81,7 @@ def run_once(rate: float, delay_ms: float, seconds: float, spin_us: float, realt
         if wait > 0:
             time.sleep(wait / 1e9)
         tx.sendto(time.monotonic_ns().to_bytes(8, "little") + pad, listen)
-    out, err = proc.communicate(timeout=duration + 30)
+    out, _ = proc.communicate(timeout=duration + 30)
     stop.set()
     th.join(2)
     rx.close()
@@ -94,12 +98,18 @@ def run_once(rate: float, delay_ms: float, seconds: float, spin_us: float, realt
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--seconds", type=float, default=10.0, help="traffic per run")
     ap.add_argument("--repeats", type=int, default=3, help="runs per configuration (medians)")
-    ap.add_argument("--rates", type=float, nargs="+", default=[128.0, 1000.0], help="packets per second")
+    ap.add_argument(
+        "--rates", type=float, nargs="+", default=[128.0, 1000.0], help="packets per second"
+    )
     ap.add_argument("--delays", type=float, nargs="+", default=[0.0, 200.0], help="delays in ms")
-    ap.add_argument("--spin-us", type=float, nargs="+", default=[300.0], help="spin margins to compare")
+    ap.add_argument(
+        "--spin-us", type=float, nargs="+", default=[300.0], help="spin margins to compare"
+    )
     ap.add_argument("--no-realtime", action="store_true", help="also run without SCHED_FIFO")
     ap.add_argument("--json", action="store_true", help="print rows as JSON")
     a = ap.parse_args()
@@ -113,9 +123,21 @@ def main() -> None:
         for spin in a.spin_us:
             for rate in a.rates:
                 for delay in a.delays:
-                    runs = [run_once(rate, delay, a.seconds, spin, realtime) for _ in range(a.repeats)]
-                    med = {k: statistics.median(float(r[k]) for r in runs) for k in runs[0] if k != "fifo"}
-                    row = {"rate": rate, "delay_ms": delay, "spin_us": spin, "fifo": runs[0]["fifo"], **med}
+                    runs = [
+                        run_once(rate, delay, a.seconds, spin, realtime) for _ in range(a.repeats)
+                    ]
+                    med = {
+                        k: statistics.median(float(r[k]) for r in runs)
+                        for k in runs[0]
+                        if k != "fifo"
+                    }
+                    row = {
+                        "rate": rate,
+                        "delay_ms": delay,
+                        "spin_us": spin,
+                        "fifo": runs[0]["fifo"],
+                        **med,
+                    }
                     rows.append(row)
                     print(
                         f"{rate:6.0f} {delay:6.0f} {spin:5.0f} {row['fifo']!s:>5} | {med['p50']:7.1f} {med['p99']:7.1f}"

@@ -130,7 +130,9 @@ async def test_two_routes_carry_both_directions() -> None:
         b.close()
 
 
-async def test_pending_is_bounded_and_discarded_on_stop(rx: socket.socket, tx: socket.socket) -> None:
+async def test_pending_is_bounded_and_discarded_on_stop(
+    rx: socket.socket, tx: socket.socket
+) -> None:
     relay = Relay([_route(rx, "delay 5s")], capacity=5, realtime=False)
     await relay.start()
     try:
@@ -168,7 +170,9 @@ def test_config_errors() -> None:
             route_from_text(bad, spec)
 
 
-async def test_garbage_and_empty_datagrams_are_forwarded_as_is(rx: socket.socket, tx: socket.socket) -> None:
+async def test_garbage_and_empty_datagrams_are_forwarded_as_is(
+    rx: socket.socket, tx: socket.socket
+) -> None:
     async with Relay([_route(rx, "")], realtime=False) as relay:
         tx.sendto(b"", relay.listen_addresses[0])
         tx.sendto(b"\xff" * 60000, relay.listen_addresses[0])

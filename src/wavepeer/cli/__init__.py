@@ -45,6 +45,7 @@ for _name, _module in {
     "serve": "wavepeer.cli.serve",
     "run": "wavepeer.cli.run",
     "analyze": "wavepeer.cli.analyze",
-    "bench": "wavepeer.cli.bench",
+    "faults": "wavepeer.cli.faults",
+    "keygen": "wavepeer.cli.keygen",
 }.items():
     register(_name, _module)

@@ -176,15 +176,15 @@ def load_recording(path: str | Path) -> Recording:
     if len(body) != steps + 1:
         raise RecordingError(f"{csv_path}: {len(body)} data rows, the sidecar says {steps + 1}")
     ns, nc = len(state_cols), len(step_cols)
+    if any(len(r) != 1 + ns + nc for r in body):
+        raise RecordingError(f"{csv_path}: rows have the wrong number of cells")
+    if any(c != "" for c in body[-1][1 + ns:]):
+        raise RecordingError(f"{csv_path}: per-step cells on the final row must be empty")
     try:
         state = np.array([[float(c) for c in r[1:1 + ns]] for r in body], dtype=np.float64)
         per = np.array([[float(c) for c in r[1 + ns:]] for r in body[:-1]], dtype=np.float64)
     except ValueError as err:
         raise RecordingError(f"{csv_path}: a cell is not a number ({err})") from err
-    if state.shape != (steps + 1, ns) or per.shape != (steps, nc) or any(len(r) != 1 + ns + nc for r in body[:-1]):
-        raise RecordingError(f"{csv_path}: rows have the wrong number of cells")
-    if any(c != "" for c in body[-1][1 + ns:]):
-        raise RecordingError(f"{csv_path}: per-step cells on the final row must be empty")
     traces = Traces(dt)
     for k, c in enumerate(state_cols):
         traces.state[c] = state[:, k].copy()

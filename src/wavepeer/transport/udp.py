@@ -81,6 +81,7 @@ class UdpTransport(DatagramTransport):
         self._addr: Address | None = None
         self._buffered: Callable[[], int] | None = None
         self._family: int = socket.AF_INET
+        self._hosts: dict[str, str] = {}
 
     def _make_socket(self) -> socket.socket:
         host, port = self._bind
@@ -151,19 +152,18 @@ class UdpTransport(DatagramTransport):
             self._stats.dropped += 1
             return
         host, port = addr[0], addr[1]
-        if not isinstance(port, int) or not 0 <= port <= 65535 or not isinstance(host, str):
+        if not isinstance(port, int) or not 0 <= port <= 65535:
             # asyncio treats a bad address as a fatal write error and closes the transport.
             self._stats.send_errors += 1
             return
-        if not _is_ip_literal(host):
-            # Resolve here: a failed lookup inside the loop's sendto would be reported late
-            # (and after being counted as sent); a good one is cached by the resolver.
-            try:
-                host = socket.getaddrinfo(host, port, self._family, socket.SOCK_DGRAM)[0][4][0]
-            except OSError:
+        resolved = self._hosts.get(host)
+        if resolved is None:
+            resolved = self._resolve(host, port)
+            if resolved is None:
                 self._stats.send_errors += 1
                 return
-            addr = (str(host), port)
+        if resolved is not host:
+            addr = (resolved, port)
         try:
             tr.sendto(data, addr)
         except (OSError, ValueError, TypeError) as e:
@@ -173,6 +173,29 @@ class UdpTransport(DatagramTransport):
             _log.debug("udp sendto failed", error=repr(e), addr=addr)
             return
         self._count_sent(len(data))
+
+    def _resolve(self, host: object, port: int) -> str | None:
+        """The IP literal for `host`, remembered (bounded) so a send costs one dict lookup.
+
+        A failed lookup inside the loop's sendto would be reported late, after being counted
+        as sent, and a non-string host would close the asyncio transport: both are refused here.
+        A name is resolved once for the life of the transport.
+        """
+        if not isinstance(host, str):
+            return None
+        if _is_ip_literal(host):
+            resolved = host
+        else:
+            try:
+                resolved = str(
+                    socket.getaddrinfo(host, port, self._family, socket.SOCK_DGRAM)[0][4][0]
+                )
+            except OSError:
+                return None
+        if len(self._hosts) >= 1024:
+            self._hosts.clear()
+        self._hosts[host] = resolved
+        return resolved
 
     def raw_sendto(self, data: bytes, addr: Address) -> bool:
         """Send now on the plain socket, from any thread; False (counted) on failure."""

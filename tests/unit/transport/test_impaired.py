@@ -24,7 +24,9 @@ async def _wait_for(pred: object, timeout: float = 3.0) -> None:
     raise AssertionError("condition not reached in time")
 
 
-def _pair(spec: str, **kw: object) -> tuple[ImpairedTransport, MemoryTransport, list[tuple[bytes, int]]]:
+def _pair(
+    spec: str, **kw: object
+) -> tuple[ImpairedTransport, MemoryTransport, list[tuple[bytes, int]]]:
     net = MemoryNetwork()
     sender = ImpairedTransport(MemoryTransport(net, ("s", 1)), spec, **kw)  # type: ignore[arg-type]
     receiver = MemoryTransport(net, ("r", 2))
@@ -99,7 +101,7 @@ async def test_link_matrix_uses_the_simulator_seed() -> None:
 
 
 async def test_pending_is_bounded() -> None:
-    s, r, got = _pair("delay 1s", max_pending=3)
+    s, r, _ = _pair("delay 1s", max_pending=3)
     async with s, r:
         for _ in range(10):
             s.send(b"x", ("r", 2))

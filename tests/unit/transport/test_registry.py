@@ -5,8 +5,7 @@ from __future__ import annotations
 import pytest
 
 from wavepeer.errors import TransportError
-from wavepeer.transport import available_transports, create_transport
-from wavepeer.transport import registry
+from wavepeer.transport import available_transports, create_transport, registry
 from wavepeer.transport.impaired import ImpairedTransport
 from wavepeer.transport.memory import MemoryNetwork, MemoryTransport
 from wavepeer.transport.udp import UdpTransport
