@@ -69,3 +69,15 @@ class NetemOptionError(NetemSpecError):
         self.option = option
         self.message = message
         super().__init__(f"{option}: {message}")
+
+
+class KeyFileError(ConfigError):
+    """A pre-shared key file is missing, malformed, of the wrong length or too widely readable.
+
+    `path` names the file so that a CLI can point at it.
+    """
+
+    def __init__(self, path: str, message: str) -> None:
+        self.path = path
+        self.message = message
+        super().__init__(f"{path}: {message}")

@@ -128,15 +128,19 @@ def generate_source(world: PeerWorld) -> tuple[str, list[object]]:
     em("")
     em("def step(n, human):")
     em.indent()
+    # lists the world owns have exactly `dof` entries: unpack them in one instruction
+    # (packet lists come from outside and are indexed, as the generic path does)
+    def unpack(name: str, src: str) -> None:
+        em(f"{', '.join(f'{name}_{a}' for a in ax)}, = {src}")
+
     for i in range(nb):
-        for a in ax:
-            em(f"x{i}_{a} = X{i}[{a}]")
-            em(f"v{i}_{a} = V{i}[{a}]")
+        unpack(f"x{i}", f"X{i}")
+        unpack(f"v{i}", f"V{i}")
 
     # (1) incoming waves
     em("# (1) incoming waves for this step")
     M = world.M
-    for e, ep in enumerate(eps):
+    for e in range(len(eps)):
         if not world.passive:
             em(f"up{e} = ep{e}.u_pkt")
             em(f"Up{e} = ep{e}.U_pkt")
@@ -312,6 +316,10 @@ def generate_source(world: PeerWorld) -> tuple[str, list[object]]:
         def rel(a: int, bi: int = bi, x0: tuple[float, ...] = x0) -> str:
             return f"x{bi}_{a}" if _is_pos_zero(x0[a]) else f"(x{bi}_{a} - {lit(x0[a])})"
 
+        if ep.kind != "velocity":
+            unpack(f"p{e}", f"P{e}")
+        unpack(f"eo{e}", f"EO{e}")
+        unpack(f"ei{e}", f"EI{e}")
         for a in ax:
             if ep.kind == "velocity":
                 r = lit(ep.root2b)
@@ -319,9 +327,9 @@ def generate_source(world: PeerWorld) -> tuple[str, list[object]]:
                 em(f"Uo{e}_{a} = {r} * {rel(a)} - Ui{e}_{a}")
             else:
                 s = lit(ep.s)
-                em(f"f = ({lit(ep.K)} * ({rel(a)} - Ui{e}_{a} * {s} - P{e}[{a}] / {lit(ep.b)}) + "
+                em(f"f = ({lit(ep.K)} * ({rel(a)} - Ui{e}_{a} * {s} - p{e}_{a} / {lit(ep.b)}) + "
                    f"{lit(ep.B)} * (v{bi}_{a} - ui{e}_{a} * {s})) / {lit(ep.den)}")
-                em(f"pa = P{e}[{a}] + f * {DT}")
+                em(f"pa = p{e}_{a} + f * {DT}")
                 em(f"P{e}[{a}] = pa")
                 em(f"EF{e}[{a}] = f")
                 em(f"uo{e}_{a} = ui{e}_{a} + f * {s}")
@@ -330,9 +338,9 @@ def generate_source(world: PeerWorld) -> tuple[str, list[object]]:
                     em(f"F{bi}_{a} -= f")
             em(f"UO{e}[{a}] = uo{e}_{a}")
             em(f"UUO{e}[{a}] = Uo{e}_{a}")
-            em(f"Eo{e}_{a} = EO{e}[{a}] + uo{e}_{a} * uo{e}_{a} * {HALF}")
+            em(f"Eo{e}_{a} = eo{e}_{a} + uo{e}_{a} * uo{e}_{a} * {HALF}")
             em(f"EO{e}[{a}] = Eo{e}_{a}")
-            em(f"EI{e}[{a}] = EI{e}[{a}] + ui{e}_{a} * ui{e}_{a} * {HALF}")
+            em(f"EI{e}[{a}] = ei{e}_{a} + ui{e}_{a} * ui{e}_{a} * {HALF}")
 
     # safety clamp on what the device renders (the human force is not clamped)
     em("# safety clamp on the rendered force, then the human force")

@@ -237,6 +237,11 @@ class PeerWorld:
             from wavepeer.core.kernel import compile_world
 
             self._kernel, self._state_values, self._step_values = compile_world(self)
+            # Bound as instance attributes so that `world.step(...)` is one call, not two
+            # (~0.15 us of a ~2 us step); the methods below dispatch too, for unbound calls.
+            setattr(self, "step", self._kernel)  # noqa: B010
+            setattr(self, "state_values", self._state_values)  # noqa: B010
+            setattr(self, "step_values", self._step_values)  # noqa: B010
 
     # ---------------------------------------------------------------- packets in
     def deliver(self, sample: WaveSample) -> bool:

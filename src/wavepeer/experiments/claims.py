@@ -67,7 +67,7 @@ def claim_coherency(rows: Sequence[Row]) -> Claim:
                  "reproduced if the proposed scheme's RMS coherency is below the reference's at every tested "
                  "delay > 0, partly if at some, not if at none",
                  ev, f"proposed better at {len(better)} of {len(delays)} delays > 0"
-                     + (f": {_ms_list(better)}" if better else ""))
+                     + (f": {_ms_list(better)}" if 0 < len(better) <= 40 else ""))
 
 
 def claim_mass(rows: Sequence[Row]) -> Claim:
@@ -87,7 +87,7 @@ def claim_mass(rows: Sequence[Row]) -> Claim:
                  "|rendered cube mass - m_O| per delay: reproduced if the proposed scheme's error is smaller at "
                  "every tested delay > 0, partly if at some, not if at none",
                  ev, f"proposed closer to m_O at {len(better)} of {len(delays)} delays > 0"
-                     + (f": {_ms_list(better)}" if better else ""))
+                     + (f": {_ms_list(better)}" if 0 < len(better) <= 40 else ""))
 
 
 def claim_contact(rows: Sequence[Row]) -> Claim:

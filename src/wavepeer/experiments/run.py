@@ -11,6 +11,7 @@ from wavepeer.errors import ConfigError
 from wavepeer.experiments.contact import contact_metrics
 from wavepeer.experiments.cooperative import cooperative_metrics
 from wavepeer.experiments.results import SimResult
+from wavepeer.sim.energy import energy_balance
 from wavepeer.sim.links import SimLink
 from wavepeer.sim.runner import Traces, constant_links, run_single
 
@@ -110,19 +111,11 @@ def build_result(
 
 
 def _netem_links(control: ControlParams, spec: str, seed: int) -> tuple[dict[tuple[int, int], SimLink], int]:
-    try:
-        from wavepeer.sim.netem_links import netem_links  # type: ignore[import-not-found, unused-ignore]
-    except ImportError as err:
-        raise ConfigError("netem links are not available yet") from err
-    links: dict[tuple[int, int], SimLink] = netem_links(control, spec, seed)
-    nominal = 0
-    try:
-        from wavepeer.netem.spec import parse_netem
+    from wavepeer.netem.spec import parse_netem
+    from wavepeer.sim.netem_links import netem_links
 
-        nominal = parse_netem(spec).delay_ns
-    except Exception:  # a per-direction spec form this parser does not know: no nominal delay
-        nominal = 0
-    return links, nominal
+    parsed = parse_netem(spec)  # NetemSpecError (a ConfigError) names the bad token
+    return netem_links(control, parsed, seed), parsed.delay_ns
 
 
 def simulate(
@@ -172,6 +165,9 @@ def simulate(
         run_links = constant_links(control, delay_ns)
     out = run_single(control, phys, duration_s, run_links)
     names = tuple(sorted({e.link for s in out.specs for e in s.endpoints}))
-    return build_result(control, phys, duration_s, delay_ns, out.traces, names,
-                        {p: int(v) for p, v in out.clamp_steps.items()}, bool(out.non_finite),
-                        seed, netem)
+    result = build_result(control, phys, duration_s, delay_ns, out.traces, names,
+                          {p: int(v) for p, v in out.clamp_steps.items()}, bool(out.non_finite),
+                          seed, netem)
+    result.metrics["energy"] = energy_balance(out)
+    result.metrics["packets"] = {**out.packets, "stale_ignored": out.stale_ignored}
+    return result

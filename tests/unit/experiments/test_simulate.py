@@ -21,7 +21,7 @@ COOP_KEYS = {"coherency_rms_m", "coherency_max_m", "apparent_mass_kg", "rendered
 
 def test_cooperative_keys_and_json() -> None:
     r = wavepeer.simulate(delay="50ms", duration=0.5)
-    assert COOP_KEYS <= set(r.metrics)
+    assert set(r.metrics) >= COOP_KEYS
     back = json.loads(r.to_json())
     assert back["delay_s"] == pytest.approx(0.05)
     assert set(back["link_energy_final_j"]) == {"O1-2", "P1>2", "P2>1"}
@@ -90,7 +90,7 @@ def test_contact_refuses_reference() -> None:
 
 def test_netem_without_links_module_is_a_config_error() -> None:
     try:
-        import wavepeer.sim.netem_links  # noqa: F401
+        import wavepeer.sim.netem_links
     except ImportError:
         with pytest.raises(ConfigError, match="netem links are not available yet"):
             wavepeer.simulate(netem="delay 100ms")
