@@ -108,7 +108,7 @@ def main() -> None:
     )
     ap.add_argument("--delays", type=float, nargs="+", default=[0.0, 200.0], help="delays in ms")
     ap.add_argument(
-        "--spin-us", type=float, nargs="+", default=[300.0], help="spin margins to compare"
+        "--spin-us", type=float, nargs="+", default=[200.0], help="spin margins to compare"
     )
     ap.add_argument("--no-realtime", action="store_true", help="also run without SCHED_FIFO")
     ap.add_argument("--json", action="store_true", help="print rows as JSON")

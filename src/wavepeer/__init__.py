@@ -21,6 +21,7 @@ _LAZY = {
     "simulate": "wavepeer.experiments.run",
     "sweep": "wavepeer.experiments.sweep",
     "load_recording": "wavepeer.experiments.records",
+    "Peer": "wavepeer.runtime.peer",
 }
 
 

@@ -252,7 +252,7 @@ Per-route impairment: --route '127.0.0.1:9101=127.0.0.1:9002@delay 200ms loss 1%
     "--spin-us",
     type=click.FloatRange(0, 5000),
     default=None,
-    help="Spin this long before each due time (default 300).",
+    help="Spin this long before each due time (default 200).",
 )
 @click.option(
     "--capacity",

@@ -222,20 +222,41 @@ def generate_source(world: PeerWorld) -> tuple[str, list[object]]:
             for a in ax:
                 em(f"df{a} = x{Bb}_{a} - x{A}_{a}")
             em(f"dist = _sqrt({' + '.join(f'df{a} * df{a}' for a in ax)})")
-            em("safe = dist if dist >= 1e-12 else 1e-12")
-            for a in ax:
-                em(f"nr{a} = df{a} / safe")
             em(f"dep = {lit(rsum)} - dist")
-            em(f"f = {K} * dep + {B} * ({' + '.join(f'(v{A}_{a} - v{Bb}_{a}) * nr{a}' for a in ax)})")
-            em("if not (dep > 0.0 and f > 0.0):")
-            em("    f = 0.0")
-            # an inactive contact adds 0.0*normal: a signed zero, unless the normal is NaN
-            em("if f != 0.0 or dist - dist != 0.0:")
+
+            def normal() -> None:
+                em("safe = dist if dist >= 1e-12 else 1e-12")
+                for a in ax:
+                    em(f"nr{a} = df{a} / safe")
+
+            def push(fv: str, A: int = A, Bb: int = Bb) -> None:
+                for a in ax:
+                    em(f"fn = {fv} * nr{a}")
+                    em(f"F{A}_{a} -= fn")
+                    em(f"F{Bb}_{a} += fn")
+
+            # the normal, rate and force only matter while touching (f is gated to 0.0
+            # otherwise); an inactive contact adds 0.0*normal, which is a signed zero
+            # unless the normal is NaN (non-finite positions): then add it as the generic does
+            em("if dep > 0.0:")
             em.indent()
-            for a in ax:
-                em(f"fn = f * nr{a}")
-                em(f"F{A}_{a} -= fn")
-                em(f"F{Bb}_{a} += fn")
+            normal()
+            em(f"f = {K} * dep + {B} * ({' + '.join(f'(v{A}_{a} - v{Bb}_{a}) * nr{a}' for a in ax)})")
+            em("if f > 0.0:")
+            em.indent()
+            push("f")
+            em.dedent()
+            em("else:")
+            em("    f = 0.0")
+            em.dedent()
+            em("else:")
+            em.indent()
+            em("f = 0.0")
+            em("if dist - dist != 0.0:")
+            em.indent()
+            normal()
+            push("0.0")
+            em.dedent()
             em.dedent()
             em(f"CF[{ci}] = f")
             em(f"PN[{ci}] = dep")

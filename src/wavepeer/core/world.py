@@ -18,6 +18,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from wavepeer.core.kernel import compile_world
 from wavepeer.core.ops import ARRAY_OPS, FLOAT_OPS, Ops
 from wavepeer.core.params import ControlParams, WaveLinkParams, packet_step
 from wavepeer.core.samples import ChannelSample, WaveSample
@@ -234,8 +235,6 @@ class PeerWorld:
         self.kernel = "compiled" if kernel == "compiled" or (kernel == "auto" and batch is None) \
             else "generic"
         if self.kernel == "compiled":
-            from wavepeer.core.kernel import compile_world
-
             self._kernel, self._state_values, self._step_values = compile_world(self)
             # Bound as instance attributes so that `world.step(...)` is one call, not two
             # (~0.15 us of a ~2 us step); the methods below dispatch too, for unbound calls.

@@ -29,9 +29,9 @@ from wavepeer.errors import ConfigError
 
 Address = tuple[str, int]
 
-DEFAULT_SPIN_NS = 300_000
-"""Spin margin chosen from benchmarks/bench_relay.py (docs/RELAY.md): 0.3 ms keeps the
-p99 error in tens of microseconds at a fraction of the CPU a 0.5 ms margin costs."""
+DEFAULT_SPIN_NS = 200_000
+"""Spin margin chosen from benchmarks/bench_relay.py (docs/RELAY.md): with SCHED_FIFO any
+margin from 150 us up gives p99 ~50-75 us at 1 kHz; CPU grows with the margin, so 200 us."""
 
 _PR_SET_TIMERSLACK = 29
 

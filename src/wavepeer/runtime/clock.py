@@ -30,19 +30,26 @@ def monotonic_ns() -> int:
     return time.monotonic_ns()
 
 
+def _yield_gil() -> None:
+    time.sleep(0)
+
+
 def sleep_ns(ns: int) -> None:
     if ns > 0:
         time.sleep(ns / 1e9)
 
 
 class ManualClock:
-    """A clock that moves only when told (tests): `sleep` advances it exactly."""
+    """A clock that moves only when told (tests): `sleep` advances it exactly and every
+    reading advances it by `read_ns` (so a spin-wait on it ends)."""
 
-    def __init__(self, start_ns: int = 0) -> None:
+    def __init__(self, start_ns: int = 0, read_ns: int = 1_000) -> None:
         self.t = start_ns
+        self.read_ns = read_ns
         self.sleeps: list[int] = []
 
     def now(self) -> int:
+        self.t += self.read_ns
         return self.t
 
     def sleep(self, ns: int) -> None:
@@ -118,6 +125,10 @@ class TimerConfig:
     period_ns: int
     spin_ns: int = DEFAULT_SPIN_NS
     max_behind: int = 20  # slots the loop may catch up on; beyond that it skips
+    # Release the GIL on every spin iteration (time.sleep(0)): another Python thread of
+    # the process (the event loop, a second control thread) is not locked out for the
+    # 5 ms switch interval while this one spins.
+    spin_yield: bool = False
 
     def __post_init__(self) -> None:
         if self.period_ns <= 0:
@@ -144,6 +155,7 @@ class DeadlineTimer:
         self.slot = 0
         self._now = now
         self._sleep = sleep
+        self._yield: Callable[[], None] = (lambda: sleep(0)) if sleep is not sleep_ns else _yield_gil
         self.stats = stats if stats is not None else PeriodStats()
 
     def deadline(self, slot: int) -> int:
@@ -159,8 +171,14 @@ class DeadlineTimer:
             if lead > 0:
                 self._sleep(lead)
             t = now()
-            while t < deadline:
-                t = now()
+            if cfg.spin_yield:
+                yield_ = self._yield
+                while t < deadline:
+                    yield_()
+                    t = now()
+            else:
+                while t < deadline:
+                    t = now()
         late = t - deadline
         self.stats.add(late)
         behind = late // cfg.period_ns  # further slots whose deadline has passed too

@@ -40,6 +40,7 @@ class LiveConfig(BaseModel):
     session: int = Field(1, ge=0, lt=2**64)
     spin_us: float = Field(500.0, ge=0, le=100_000)
     max_behind: int = Field(20, ge=0, le=100_000)
+    spin_yield: bool = False  # release the GIL while spinning (several control threads per process)
     realtime: bool = True
     freeze_gc: bool = True
     stale_timeout_s: float = Field(1.0, gt=0, le=3600)

@@ -131,6 +131,7 @@ class ControlLoop:
         wake: Callable[[], None],
         spin_ns: int = 500_000,
         max_behind: int = 20,
+        spin_yield: bool = False,
         fifo_priority: int | None = 10,
         freeze_gc: bool = True,
         snapshot_every: int = 16,
@@ -144,7 +145,7 @@ class ControlLoop:
         self.outbox = outbox
         self._wake = wake
         self.stats = PeriodStats()
-        self.timer = DeadlineTimer(TimerConfig(period_ns, spin_ns, max_behind), start_ns,
+        self.timer = DeadlineTimer(TimerConfig(period_ns, spin_ns, max_behind, spin_yield), start_ns,
                                    now, sleep, self.stats)
         self._now = now
         self.fifo_priority = fifo_priority

@@ -319,15 +319,15 @@ class Session:
             return []
         c = self.cfg
         out: list[Action] = []
-        if not self.established:
-            if self.began_ns is not None and now - self.began_ns > c.handshake_timeout_ns:
-                silent = tuple(r.peer for r in self.remotes.values() if r.last_rx_ns is None)
-                msg = (f"no session after {c.handshake_timeout_ns / 1e9:g} s: "
-                       + (f"no answer from peer(s) {', '.join(map(str, silent))}" if silent
-                          else "peers answered but never agreed on a start time"))
-                self.failed = msg
-                out.append(HandshakeTimeout(silent, msg))
-                return out
+        if not self.established and self.began_ns is not None \
+                and now - self.began_ns > c.handshake_timeout_ns:
+            silent = tuple(r.peer for r in self.remotes.values() if r.last_rx_ns is None)
+            msg = (f"no session after {c.handshake_timeout_ns / 1e9:g} s: "
+                   + (f"no answer from peer(s) {', '.join(map(str, silent))}" if silent
+                      else "peers answered but never agreed on a start time"))
+            self.failed = msg
+            out.append(HandshakeTimeout(silent, msg))
+            return out
         for r in self.remotes.values():
             if r.left is not None or r.refused:
                 continue

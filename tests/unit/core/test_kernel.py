@@ -154,6 +154,7 @@ CONTROLS = [
     ControlParams(dof=1, scenario="contact", device_link="velocity"),
     ControlParams(dof=3, scenario="contact", n_peers=3),
     ControlParams(dof=2, scheme="reference"),
+    ControlParams(dof=3, n_peers=3, device_link="bilateral"),
 ]
 
 number = st.one_of(
@@ -170,8 +171,15 @@ def scripts(draw: st.DrawFn) -> tuple[int, list[Any]]:
     d = control.dof
     ops: list[Any] = []
     n = 0
+    nb = len(build_worlds(control)[0].bodies)
+    # positions on a coarse grid: exact ties of penetration depths, coincident tips, walls
+    grid = st.sampled_from([-0.06, -0.025, -0.02, -0.015, -0.005, 0.0, 0.005, 0.015, 0.02, 0.025, 0.06])
     for _ in range(draw(st.integers(1, 40))):
-        if draw(st.booleans()):
+        kind = draw(st.integers(0, 4))
+        if kind == 0:
+            ops.append(("place", [[draw(grid) for _ in range(d)] for _ in range(nb)],
+                        [[draw(st.sampled_from([-1.0, 0.0, 0.5])) for _ in range(d)] for _ in range(nb)]))
+        elif kind < 3:
             sender = draw(st.integers(1, control.n_peers + 1))
             chans = tuple(
                 ChannelSample(ch, tuple(draw(number) for _ in range(d + extra)),
@@ -191,14 +199,21 @@ def scripts(draw: st.DrawFn) -> tuple[int, list[Any]]:
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scripts())
 def test_compiled_accepts_what_generic_accepts(script: tuple[int, list[Any]]) -> None:
-    """Arbitrary packets (stale, duplicate, NaN, ints, extra axes) and human forces, at
-    arbitrary step gaps: same outgoing WaveSamples, same whole state, same exceptions."""
+    """Arbitrary packets (stale, duplicate, NaN, ints, extra axes), human forces and body
+    placements, at arbitrary step gaps: same outgoing WaveSamples, same whole state, same
+    exceptions."""
     ci, ops = script
     spec = build_worlds(CONTROLS[ci])[0]
     gen = PeerWorld(spec, kernel="generic")
     comp = PeerWorld(spec, kernel="compiled")
     assert gen.kernel == "generic" and comp.kernel == "compiled"
     for op in ops:
+        if op[0] == "place":  # in place, as the kernel holds these lists
+            for w in (gen, comp):
+                for i in range(len(w.X)):
+                    w.X[i][:] = op[1][i]
+                    w.V[i][:] = op[2][i]
+            continue
         results = []
         for w in (gen, comp):
             try:
@@ -287,3 +302,22 @@ def test_batch_runs_still_match_single_runs() -> None:
             assert np.array_equal(arr, ref[:, k] if ref.ndim == 2 else ref), col
         for col, arr in single.traces.per_step.items():
             assert np.array_equal(arr, batch.traces.per_step[col][:, k]), col
+
+
+@pytest.mark.parametrize("dof", [2, 3])
+def test_cube_contact_ties_pick_the_same_axis(dof: int) -> None:
+    """Equal penetrations on two or three axes: both kernels push along the lowest axis."""
+    control = ControlParams(dof=dof, scheme="reference")
+    spec = build_worlds(control)[0]
+    tip, cube = 0, spec.body_index("O1")
+    placements = {p[:dof] for p in itertools.permutations((0.015, 0.015, 0.0))}
+    placements |= {(0.015,) * dof, (-0.015,) * dof, (0.015, -0.015, 0.015)[:dof]}
+    for place in sorted(placements):
+        worlds = [PeerWorld(spec, kernel=k) for k in ("generic", "compiled")]
+        for w in worlds:
+            w.X[tip][:] = place
+            w.X[cube][:] = [0.0] * dof
+            w.step(0, (0.0,) * dof)
+        gen, comp = worlds
+        assert gen.contact_force[0] > 0.0
+        assert _same(_snapshot(gen), _snapshot(comp)), place

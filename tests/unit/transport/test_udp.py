@@ -116,3 +116,36 @@ async def test_garbage_from_the_network_reaches_the_callback_untouched() -> None
             raw.close()
         await _wait_for(lambda: len(got) == 2)
     assert got == [b"\x00\xff" * 700, b""]
+
+
+async def test_socket_errors_are_counted_and_the_transport_survives() -> None:
+    got: list[bytes] = []
+    async with UdpTransport() as a, UdpTransport() as b:
+        b.on_datagram = lambda d, src, t: got.append(d)
+        assert a._transport is not None
+        proto = a._transport.get_protocol()
+        assert isinstance(proto, asyncio.DatagramProtocol)
+        proto.error_received(ConnectionRefusedError(111, "port unreachable"))
+        assert a.stats().send_errors == 1
+        a.send(b"after", b.local_address)
+        await _wait_for(lambda: got == [b"after"])
+
+
+def test_loop_helpers() -> None:
+    from wavepeer.transport.loop import install_best_loop, run
+
+    async def which() -> str:
+        return loop_name(asyncio.get_running_loop())
+
+    assert run(which(), use_uvloop=False) == "asyncio"
+    if uvloop_available():
+        assert run(which()) == "uvloop"
+        try:
+            assert install_best_loop() == "uvloop"
+            loop = asyncio.new_event_loop()
+            try:
+                assert loop_name(loop) == "uvloop"
+            finally:
+                loop.close()
+        finally:
+            asyncio.set_event_loop_policy(None)

@@ -1,0 +1,430 @@
+"""The asyncio side of live runs: one `PeerNode` per local peer, one control thread.
+
+A `PeerNode` owns a datagram transport and a `Session`. It decodes every datagram on the
+event-loop thread, checks it (session id, sender is a member, receiver is us, dof) and
+only then hands WAVE samples to the control thread's inbox; bad bytes become a counted
+drop by reason, never an exception. `LiveRun` handshakes every node, starts the control
+thread at the common start time, sends outgoing samples as the thread produces them
+(coalesced wake-ups) and, at the end, says BYE and collects the stats.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import time
+from collections import Counter
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import structlog
+
+from wavepeer.core.params import ControlParams, PhysicalParams
+from wavepeer.core.scenes import build_worlds, human_force
+from wavepeer.core.world import PeerWorld, WorldSpec
+from wavepeer.errors import DecodeError, SessionError
+from wavepeer.netem.timing import DelayRecorder
+from wavepeer.runtime.control import ControlLoop, Inbound, LocalWorld, Outbound, Snapshot
+from wavepeer.runtime.session import (
+    Action,
+    Dropped,
+    Established,
+    HandshakeTimeout,
+    PeerLeft,
+    PeerResumed,
+    PeerStale,
+    Refused,
+    Send,
+    Session,
+    SessionConfig,
+)
+from wavepeer.runtime.spsc import LoopWaker, SpscQueue
+from wavepeer.sim.runner import AXES, Traces, _link_energy_columns, _state_columns, _step_columns
+from wavepeer.transport.base import Address, DatagramTransport
+from wavepeer.wire import WavePacket, decode, encode, params_digest, rtt_from_echo
+
+_log = structlog.get_logger("wavepeer.runtime")
+
+MAX_HOLD_NS = 2**32 - 1
+TICK_S = 0.01
+
+
+def params_hash(control: ControlParams, phys: PhysicalParams) -> bytes:
+    """The HELLO params hash: every physical parameter (the control ones travel as fields)."""
+    from dataclasses import asdict
+
+    return params_digest({"physical": asdict(phys), "topology": control.topology})
+
+
+@dataclass
+class TimingOptions:
+    spin_ns: int = 500_000
+    max_behind: int = 20
+    spin_yield: bool = False
+    realtime: bool = True
+    freeze_gc: bool = True
+    record: bool = True
+    inbox_capacity: int = 256
+    outbox_capacity: int = 1024
+
+
+class PeerNode:
+    """One local peer's network side (event-loop thread only)."""
+
+    def __init__(
+        self,
+        cfg: SessionConfig,
+        transport: DatagramTransport,
+        control_addr: Mapping[int, Address],
+        wave_addr: Mapping[int, Address] | None = None,
+        *,
+        key: bytes | None = None,
+        control_send: DatagramTransport | None = None,
+        inbox_capacity: int = 256,
+    ) -> None:
+        self.peer = cfg.peer
+        self.cfg = cfg
+        self.session = Session(cfg)
+        self.transport = transport
+        self.control_send = control_send or transport
+        self.control_addr = dict(control_addr)
+        self.wave_addr = dict(wave_addr if wave_addr is not None else control_addr)
+        self.key = key
+        self.dof = cfg.control.dof
+        self.inbox: SpscQueue[Inbound] = SpscQueue(inbox_capacity)
+        self.sent = 0
+        self.received = 0
+        self.control_sent = 0
+        self.rejected: Counter[str] = Counter()
+        self.rtt = DelayRecorder(1 << 14)
+        self.accepting = False
+        self.established: asyncio.Future[Established] | None = None
+        self.events: list[str] = []
+        self._sent_at: dict[tuple[int, int], int] = {}
+        self._last_rx: dict[int, tuple[int, int]] = {}  # remote -> (seq, local rx time)
+        transport.on_datagram = self.on_datagram
+
+    # ------------------------------------------------------------------ receive
+    def on_datagram(self, data: bytes, addr: Address, t_ns: int) -> None:
+        try:
+            p = decode(data, self.key)
+        except DecodeError as err:
+            self.rejected[str(getattr(err.reason, "value", err.reason))] += 1
+            return
+        if isinstance(p, WavePacket):
+            self._on_wave(p, t_ns)
+            return
+        self.perform(self.session.handle(p, t_ns))
+
+    def _on_wave(self, p: WavePacket, t_ns: int) -> None:
+        sess = self.session
+        if p.session != self.cfg.session_id:
+            self.rejected["wrong_session"] += 1
+            return
+        if p.receiver != self.peer:
+            self.rejected["wrong_receiver"] += 1
+            return
+        if p.sender not in sess.remotes:
+            self.rejected["not_member"] += 1
+            return
+        if p.dof != self.dof:
+            self.rejected["bad_dof"] += 1
+            return
+        if not self.accepting:
+            self.rejected["not_running"] += 1
+            return
+        self.received += 1
+        self.perform(sess.note_rx(p.sender, t_ns))
+        if p.echo_seq is not None:
+            sent = self._sent_at.pop((p.sender, p.echo_seq), None)
+            if sent is not None:
+                self.rtt.add(rtt_from_echo(sent, t_ns, p.hold_ns))
+        prev = self._last_rx.get(p.sender)
+        if prev is None or p.seq > prev[0]:
+            self._last_rx[p.sender] = (p.seq, t_ns)
+        sent_local = p.timestamp_ns - round(sess.offset_ns(p.sender))
+        self.inbox.push(Inbound(p.sample, sent_local))
+
+    # ------------------------------------------------------------------ send
+    def send_wave(self, item: Outbound) -> None:
+        s = item.sample
+        addr = self.wave_addr.get(s.receiver)
+        if addr is None:
+            self.rejected["no_route"] += 1
+            return
+        now = time.monotonic_ns()
+        echo: int | None = None
+        hold = 0
+        last = self._last_rx.get(s.receiver)
+        if last is not None and now - last[1] <= MAX_HOLD_NS:
+            echo, hold = last[0], now - last[1]
+        pkt = WavePacket.from_sample(s, session=self.cfg.session_id, timestamp_ns=item.produced_ns,
+                                     echo_seq=echo, hold_ns=hold, dof=self.dof)
+        self.transport.send(encode(pkt, self.key), addr)
+        self.sent += 1
+        sent_at = self._sent_at
+        sent_at[(s.receiver, s.seq)] = now
+        if len(sent_at) > 512:  # bounded: forget the oldest
+            for k in list(sent_at)[:256]:
+                del sent_at[k]
+
+    def perform(self, actions: Sequence[Action]) -> None:
+        for a in actions:
+            if isinstance(a, Send):
+                addr = self.control_addr.get(a.to)
+                if addr is not None:
+                    self.control_send.send(encode(a.packet, self.key), addr)
+                    self.control_sent += 1
+            elif isinstance(a, Established):
+                _log.info("session established", peer=self.peer, start_ns=a.start_ns,
+                          offsets_ns=a.offsets_ns, rtts_ns=a.rtts_ns)
+                if self.established is not None and not self.established.done():
+                    self.established.set_result(a)
+            elif isinstance(a, Refused | HandshakeTimeout):
+                msg = a.message
+                _log.warning("session refused", peer=self.peer, reason=msg)
+                self.events.append(msg)
+                if self.established is not None and not self.established.done():
+                    self.established.set_exception(SessionError(msg))
+            elif isinstance(a, PeerStale):
+                msg = f"peer {a.peer} is stale (silent for {a.silent_ns / 1e6:.0f} ms)"
+                _log.warning("peer stale", peer=self.peer, remote=a.peer, silent_ms=a.silent_ns / 1e6)
+                self.events.append(msg)
+            elif isinstance(a, PeerResumed):
+                self.events.append(f"peer {a.peer} resumed")
+            elif isinstance(a, PeerLeft):
+                _log.info("peer left", peer=self.peer, remote=a.peer, reason=a.reason)
+                self.events.append(f"peer {a.peer} left ({a.reason})")
+            elif isinstance(a, Dropped):
+                self.rejected[a.reason] += 1
+
+    @property
+    def all_left(self) -> bool:
+        return all(r.left is not None for r in self.session.remotes.values())
+
+    def packet_stats(self) -> dict[str, Any]:
+        return {
+            "sent": self.sent,
+            "received": self.received,
+            "control_sent": self.control_sent,
+            "rejected": dict(sorted(self.rejected.items())),
+            "inbox_dropped": self.inbox.dropped,
+            "transport": self.transport.stats().as_dict(),
+            "rtt_ms": _ms(self.rtt),
+        }
+
+
+def _ms(rec: DelayRecorder) -> dict[str, float | int]:
+    s = rec.summary_us()
+    return {"samples": s["samples"], "p50": round(float(s["p50"]) / 1e3, 3),
+            "p99": round(float(s["p99"]) / 1e3, 3), "max": round(float(s["max"]) / 1e3, 3)}
+
+
+def traces_of(worlds: Sequence[LocalWorld], specs: Sequence[WorldSpec], dt: float) -> Traces:
+    """The recorded rows as simulator-style traces (same column names as `run_single`)."""
+    tr = Traces(dt)
+    n_state = min(len(lw.state_rows) for lw in worlds)
+    n_rows = max(0, n_state)
+    tr.state["t_s"] = np.arange(n_rows, dtype=np.float64) * np.float64(dt)
+    for lw, spec in zip(worlds, specs, strict=True):
+        sarr = np.asarray(lw.state_rows[:n_rows], dtype=np.float64).reshape(n_rows, -1)
+        for k, col in enumerate(_state_columns(spec)):
+            tr.state[col] = sarr[:, k]
+        n_step = max(0, n_rows - 1)
+        parr = np.asarray(lw.step_rows[:n_step], dtype=np.float64).reshape(n_step, -1)
+        for k, col in enumerate(_step_columns(spec)):
+            tr.per_step[col] = parr[:, k]
+    return tr
+
+
+def full_traces(worlds: Sequence[LocalWorld], specs: Sequence[WorldSpec], dt: float) -> Traces:
+    """Traces of every local world plus the link energy columns (both endpoints local)."""
+    tr = traces_of(worlds, specs, dt)
+    _link_energy_columns(list(specs), tr)
+    return tr
+
+
+def final_state(lw: LocalWorld) -> dict[str, Any]:
+    w = lw.world
+    return {
+        "positions_m": {b.name: [float(v) for v in w.X[i]] for i, b in enumerate(w.spec.bodies)},
+        "velocities_m_s": {b.name: [float(v) for v in w.V[i]] for i, b in enumerate(w.spec.bodies)},
+        "link_energy_j": {k: float(v) for k, v in w.link_energy_parts().items()},
+        "clamp_steps": int(w.clamp_steps),
+        "non_finite": bool(w.has_non_finite()),
+        "axes": AXES[: w.dof],
+    }
+
+
+class LiveRun:
+    """Handshake every node, run the control thread in real time, collect stats."""
+
+    def __init__(
+        self,
+        nodes: Sequence[PeerNode],
+        control: ControlParams,
+        phys: PhysicalParams,
+        duration_s: float | None,
+        timing: TimingOptions | None = None,
+    ) -> None:
+        if not structlog.is_configured():  # quiet by default: warnings and errors only
+            from wavepeer.runtime.logs import configure_logging
+
+            configure_logging()
+        self.nodes = list(nodes)
+        self.control = control
+        self.phys = phys
+        self.duration_s = duration_s
+        self.timing = timing or TimingOptions()
+        all_specs = build_worlds(control, phys)
+        self.specs = [all_specs[n.peer - 1] for n in self.nodes]
+        self.worlds: list[LocalWorld] = []
+        self.loop_thread: ControlLoop | None = None
+        self.start_ns: int | None = None
+        self.started = asyncio.Event()
+        self._stop_requested = False
+        self._stop_event = asyncio.Event()
+        self.error: BaseException | None = None
+        self.handshake_s: float | None = None
+        self.ended_by = "duration"
+
+    @property
+    def n_steps(self) -> int:
+        if self.duration_s is None:
+            return 2**62
+        return round(self.duration_s * self.control.control_rate_hz)
+
+    def stop(self, why: str = "stopped") -> None:
+        """End the run early (SIGINT, API close); safe to call from the loop thread."""
+        if not self._stop_requested:
+            self.ended_by = why
+        self._stop_requested = True
+        if self.loop_thread is not None:
+            self.loop_thread.stop()
+        self._stop_event.set()
+
+    def snapshot(self, peer: int) -> Snapshot | None:
+        for lw in self.worlds:
+            if lw.peer == peer:
+                return lw.snapshot
+        return None
+
+    async def _ticker(self) -> None:
+        while True:
+            now = time.monotonic_ns()
+            for node in self.nodes:
+                node.perform(node.session.tick(now))
+            await asyncio.sleep(TICK_S)
+
+    async def run(self) -> dict[str, Any]:
+        loop = asyncio.get_running_loop()
+        for node in self.nodes:
+            node.established = loop.create_future()
+        ticker = asyncio.create_task(self._ticker())
+        try:
+            t0 = time.monotonic()
+            now = time.monotonic_ns()
+            for node in self.nodes:
+                node.perform(node.session.begin(now))
+            futs = [n.established for n in self.nodes if n.established is not None]
+            stop_wait: asyncio.Future[Any] = asyncio.ensure_future(self._stop_event.wait())
+            agreed: asyncio.Future[Any] = asyncio.gather(*futs)
+            done, _ = await asyncio.wait([agreed, stop_wait], return_when=asyncio.FIRST_COMPLETED)
+            if stop_wait in done:
+                agreed.cancel()
+                raise SessionError("stopped before the session was established")
+            stop_wait.cancel()
+            results = [f.result() for f in futs]
+            self.handshake_s = time.monotonic() - t0
+            self.start_ns = max(r.start_ns for r in results)
+            await self._run_control(loop)
+        except BaseException as err:
+            self.error = err
+            raise
+        finally:
+            ticker.cancel()
+            await self._goodbye()
+        return self.stats()
+
+    async def _run_control(self, loop: asyncio.AbstractEventLoop) -> None:
+        t = self.timing
+        control = self.control
+        outbox: SpscQueue[Outbound] = SpscQueue(t.outbox_capacity)
+        by_peer = {n.peer: n for n in self.nodes}
+
+        def flush() -> None:
+            for item in outbox.drain():
+                node = by_peer.get(item.sample.sender)
+                if node is not None:
+                    node.send_wave(item)
+
+        waker = LoopWaker(loop, flush)
+        self.worlds = [
+            LocalWorld(PeerWorld(spec), human_force(control, self.phys, spec.peer), node.inbox,
+                       record=t.record)
+            for spec, node in zip(self.specs, self.nodes, strict=True)
+        ]
+        assert self.start_ns is not None
+        ctl = ControlLoop(self.worlds, n_steps=self.n_steps, period_ns=control.dt_ns,
+                          start_ns=self.start_ns, outbox=outbox, wake=waker.wake,
+                          spin_ns=t.spin_ns, max_behind=t.max_behind, spin_yield=t.spin_yield,
+                          fifo_priority=10 if t.realtime else None, freeze_gc=t.freeze_gc)
+        self.loop_thread = ctl
+        self.waker = waker
+        for node in self.nodes:
+            node.accepting = True
+        ctl.start()
+        self.started.set()
+        if self._stop_requested:
+            ctl.stop()
+        while not ctl.done:
+            if all(n.all_left for n in self.nodes) and not self._stop_requested:
+                self.stop("all peers left")
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._stop_event.wait(), 0.02)
+        flush()
+        if ctl.error is not None:
+            raise SessionError(f"control thread failed: {ctl.error!r}") from ctl.error
+
+    async def _goodbye(self) -> None:
+        now = time.monotonic_ns()
+        for node in self.nodes:
+            node.accepting = False
+            if not node.session.closed and node.session.failed is None:
+                node.perform(node.session.bye(now))
+        await asyncio.sleep(0.02)  # let the BYEs leave before sockets close
+
+    # ------------------------------------------------------------------ results
+    def traces(self) -> Traces:
+        return full_traces(self.worlds, self.specs, self.control.dt)
+
+    def peer_stats(self, index: int) -> dict[str, Any]:
+        node = self.nodes[index]
+        out: dict[str, Any] = {"peer": node.peer}
+        ctl = self.loop_thread
+        out["steps"] = ctl.steps if ctl is not None else 0
+        out["timing"] = ctl.timing() if ctl is not None else {}
+        out["packets"] = node.packet_stats()
+        if index < len(self.worlds):
+            lw = self.worlds[index]
+            out["packets"]["delivered"] = lw.delivered
+            out["packets"]["stale_ignored"] = lw.stale
+            out["packets"]["age_steps"] = lw.age_summary()
+            out["packets"]["transit_ms"] = _ms(lw.transit)
+            out["final"] = final_state(lw)
+        sess = node.session.summary()
+        sess["handshake_s"] = None if self.handshake_s is None else round(self.handshake_s, 3)
+        sess["events"] = list(node.events)
+        out["session"] = sess
+        return out
+
+    def stats(self) -> dict[str, Any]:
+        ctl = self.loop_thread
+        return {
+            "ended_by": self.ended_by,
+            "steps": ctl.steps if ctl is not None else 0,
+            "last_step": ctl.last_step if ctl is not None else -1,
+            "peers": [self.peer_stats(i) for i in range(len(self.nodes))],
+        }
