@@ -39,6 +39,13 @@ def merge_recordings(paths: list[Path]) -> tuple[Any, Any, Any, int, dict[int, i
             raise RecordingError(f"{p}: its parameters differ from {paths[0]}'s: not the same session")
     control, phys = first.control, first.phys
     specs = build_worlds(control, phys)
+    if len(recs) == 1 and not isinstance(first.metrics.get("peer"), int):
+        # a complete recording (every site's bodies: `wavepeer run --record`, `experiment --out`)
+        tr0 = first.traces
+        if not all(f"O{s.peer}.x_m" in tr0.state or f"D{s.peer}.x_m" in tr0.state for s in specs):
+            raise RecordingError(f"{paths[0]}: neither a live peer recording nor a complete one")
+        clamp0 = {int(k): int(v) for k, v in (first.metrics.get("clamp_steps") or {}).items()}
+        return control, phys, tr0, first.delay_ns, clamp0, [first.metrics]
     peers: dict[int, Any] = {}
     for p, r in zip(paths, recs, strict=True):
         peer = r.metrics.get("peer")

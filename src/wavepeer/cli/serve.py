@@ -73,7 +73,7 @@ def command(peer: int | None, listen: str | None, remotes: tuple[str, ...], sess
 
     p = Peer(cfg)
     try:
-        stats = run_async(p.run(), p.close)
+        stats = run_async(p.run(), lambda: p.close("interrupted"))
     except SessionError as err:
         raise click.ClickException(f"peer {cfg.peer}: session failed: {err}") from None
     except (TransportError, ConfigError) as err:

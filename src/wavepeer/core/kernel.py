@@ -165,7 +165,7 @@ def generate_source(world: PeerWorld) -> tuple[str, list[object]]:
                 em(f"bg = Ep[{a}] - ER{e}[{a}]")
                 em("if not bg >= 0.0:")
                 em("    bg = 0.0")
-                em(f"cap = _sqrt(2.0 * bg / {DT})")
+                em(f"cap = _sqrt(2.0 * bg / ((sl if sl >= 1 else 1) * {DT}))")
                 em("if u > cap:")
                 em("    u = cap")
                 em("elif u < -cap:")

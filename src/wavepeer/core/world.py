@@ -419,8 +419,11 @@ class PeerWorld:
         On a new packet, the remaining wave integral U_pkt - U_rel is played out as a
         constant wave over the next M steps (one packet interval); the wave is clipped so
         the energy released, sum u_in^2/2 dt, never exceeds the energy E the sender has put
-        into the channel. U_in is the integral of what was released, so position and wave
-        stay consistent and no delay can make the channel a source of energy.
+        into the channel, and the budget left is spread evenly over the steps left to play
+        (a constant wave releases the most integral for a given energy, so a catch-up after
+        a lost packet never releases less than the new increment). U_in is the integral of
+        what was released, so position and wave stay consistent and no delay can make the
+        channel a source of energy.
         """
         where = self.ops.where
         dt = self.dt
@@ -437,7 +440,8 @@ class PeerWorld:
             ep.rate[a] = rate
             u = where(playing, rate, 0.0)
             budget = maximum(ep.E_pkt[a] - ep.E_rel[a], 0.0)
-            cap = sqrt(2.0 * budget / dt)
+            # spread what is left of the budget over the rest of the playout
+            cap = sqrt(2.0 * budget / (maximum(steps_left, 1) * dt))
             u = where(u > cap, cap, where(u < -cap, -cap, u))
             ep.U_rel[a] = ep.U_rel[a] + u * dt
             ep.E_rel[a] = ep.E_rel[a] + u * u * (0.5 * dt)

@@ -346,7 +346,7 @@ class Relay:
             ms = _model_stats(r.model)
             dropped_model = int(ms.get("dropped_loss", 0)) + int(ms.get("dropped_queue", 0))
             entry: dict[str, Any] = {
-                "name": r.cfg.label,
+                "name": r.cfg.name or f"{format_address(r.listen)}->{format_address(r.cfg.target)}",
                 "listen": format_address(r.listen),
                 "target": format_address(r.cfg.target),
                 "spec": str(r.cfg.spec),

@@ -336,7 +336,7 @@ class LiveRun:
                 agreed.cancel()
                 raise SessionError("stopped before the session was established")
             stop_wait.cancel()
-            results = [f.result() for f in futs]
+            results = list(agreed.result())
             self.handshake_s = time.monotonic() - t0
             self.start_ns = max(r.start_ns for r in results)
             await self._run_control(loop)

@@ -81,10 +81,10 @@ class Peer:
             with contextlib.suppress(asyncio.CancelledError):
                 await self._task
 
-    def close(self) -> None:
+    def close(self, why: str = "closed") -> None:
         """Stop after the current control step (BYE to every peer)."""
         if self.live is not None:
-            self.live.stop("closed")
+            self.live.stop(why)
         elif self._task is not None:
             self._task.cancel()
 

@@ -248,6 +248,8 @@ class Session:
             return
         r.refused = True
         self.failed = message
+        # Our HELLO first, so the other side can name the difference too, then the BYE.
+        out.append(self._hello(r.peer, now))
         out.append(self._bye(r.peer, now, ByeReason.CONFIG_MISMATCH))
         out.append(Refused(r.peer, message))
 

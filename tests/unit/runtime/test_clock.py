@@ -62,7 +62,8 @@ def test_far_behind_skips_the_oldest_and_counts() -> None:
     assert timer.next() == 0
     clock.advance(20 * MS)  # slots 1..20 due; only 5 may be caught up
     n = timer.next()
-    assert timer.stats.skipped == 20 - 1 - 5 + 1 - 1  # behind=19 further slots, 5 kept
+    # 19 ms late: 19 further slots are due, 5 may be caught up, 14 are skipped
+    assert timer.stats.skipped == 19 - 5
     assert n == 1 + timer.stats.skipped
     following = [timer.next() for _ in range(6)]
     assert following == list(range(n + 1, n + 7))
