@@ -339,6 +339,8 @@ def generate_source(world: PeerWorld) -> tuple[str, list[object]]:
 
         if ep.kind != "velocity":
             unpack(f"p{e}", f"P{e}")
+        if ep.kind == "pd":
+            em(f"g{e} = ep{e}.gain")
         unpack(f"eo{e}", f"EO{e}")
         unpack(f"ei{e}", f"EI{e}")
         for a in ax:
@@ -356,7 +358,7 @@ def generate_source(world: PeerWorld) -> tuple[str, list[object]]:
                 em(f"uo{e}_{a} = ui{e}_{a} + f * {s}")
                 em(f"Uo{e}_{a} = Ui{e}_{a} + pa * {s}")
                 if ep.kind == "pd":
-                    em(f"F{bi}_{a} -= f")
+                    em(f"F{bi}_{a} -= f * g{e}")
             em(f"UO{e}[{a}] = uo{e}_{a}")
             em(f"UUO{e}[{a}] = Uo{e}_{a}")
             em(f"Eo{e}_{a} = eo{e}_{a} + uo{e}_{a} * uo{e}_{a} * {HALF}")

@@ -139,6 +139,7 @@ class _Endpoint:
         "u_out",
         "u_pkt",
         "x0",
+        "gain",
     )
 
     def __init__(self, spec: EndpointSpec, x0: tuple[float, ...], zero: Any, dof: int, dt: float) -> None:
@@ -173,6 +174,8 @@ class _Endpoint:
         self.rate = list(z)
         self.steps_left: Any = 0 if not isinstance(zero, np.ndarray) else np.zeros(zero.shape, np.int64)
         self.seq_out = 0
+        # share of the coupling force applied to the body (1.0; the watchdog fades it)
+        self.gain = 1.0
 
 
 class PeerWorld:
@@ -352,6 +355,7 @@ class PeerWorld:
                 p = ep.p
                 Fe = ep.F
                 felt = ep.kind == "pd"
+                g = ep.gain
                 Fb = F[ep.body]
                 for a in range(d):
                     f = (K * ((xb[a] - x0[a]) - U_in[a] * s - p[a] / b) + B * (vb[a] - u_in[a] * s)) / den
@@ -361,7 +365,7 @@ class PeerWorld:
                     u_out[a] = u_in[a] + f * s
                     U_out[a] = U_in[a] + pa * s
                     if felt:
-                        Fb[a] = Fb[a] - f
+                        Fb[a] = Fb[a] - f * g
             for a in range(d):
                 E_out[a] = E_out[a] + u_out[a] * u_out[a] * half_dt
                 E_in[a] = E_in[a] + u_in[a] * u_in[a] * half_dt
@@ -563,6 +567,30 @@ class PeerWorld:
                 e = e + (ep.E_out[a] - ep.E_in[a])
             row.append(e)
         return row
+
+    def set_link_gain(self, remote: int, gain: float) -> None:
+        """Scale the coupling forces that links to `remote` apply to bodies at this site.
+
+        The watchdog fades a silent peer's links to 0 (and back to 1 when packets return) so
+        that its proxy and object coupling let go without a force step. The waves are still
+        computed and sent; 1.0 leaves every result bit-identical.
+        """
+        if not (isinstance(gain, int | float) and 0.0 <= gain <= 1.0):
+            raise ConfigError(f"link gain must be in [0, 1], got {gain!r}")
+        found = False
+        for ep in self.endpoints:
+            if ep.spec.remote == remote:
+                ep.gain = float(gain)
+                found = True
+        if not found:
+            raise ConfigError(f"peer {self.peer} has no link to peer {remote}")
+
+    def link_gain(self, remote: int) -> float:
+        """The current gain of the links to `remote` (see `set_link_gain`)."""
+        for ep in self.endpoints:
+            if ep.spec.remote == remote:
+                return ep.gain
+        raise ConfigError(f"peer {self.peer} has no link to peer {remote}")
 
     def link_energy_parts(self) -> dict[str, Any]:
         """Per link: this site's endpoint energy sum_axes (E_out - E_in) (J)."""

@@ -321,3 +321,23 @@ def test_cube_contact_ties_pick_the_same_axis(dof: int) -> None:
         gen, comp = worlds
         assert gen.contact_force[0] > 0.0
         assert _same(_snapshot(gen), _snapshot(comp)), place
+
+
+def test_link_gain_fades_coupling_identically_in_both_kernels() -> None:
+    """The watchdog's fade: a gain below 1 scales the felt coupling, the same in both paths."""
+    spec = build_worlds(ControlParams())[1]
+    runs = []
+    for kernel in ("generic", "compiled"):
+        w = PeerWorld(spec, kernel=kernel)
+        for n in range(200):
+            if n == 50:
+                w.set_link_gain(1, 0.25)
+            w.step(n, (0.0,))
+            w.X[0][0] += 1e-5  # push the device so the proxy link has work to do
+        runs.append((list(w.X[2]), list(w.V[2]), w.link_gain(1)))
+    assert runs[0] == runs[1]
+    assert runs[0][2] == 0.25
+    with pytest.raises(ConfigError):
+        PeerWorld(spec).set_link_gain(1, 1.5)
+    with pytest.raises(ConfigError):
+        PeerWorld(spec).set_link_gain(7, 0.5)
