@@ -126,6 +126,7 @@ class _Endpoint:
         "body",
         "den",
         "fresh",
+        "gain",
         "kind",
         "last_seq",
         "p",
@@ -139,7 +140,6 @@ class _Endpoint:
         "u_out",
         "u_pkt",
         "x0",
-        "gain",
     )
 
     def __init__(self, spec: EndpointSpec, x0: tuple[float, ...], zero: Any, dof: int, dt: float) -> None:
