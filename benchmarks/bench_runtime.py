@@ -3,7 +3,7 @@
 1. 2 peers in separate `wavepeer serve` processes through a `wavepeer netem` relay at 1 kHz:
    period error (wake - absolute deadline), overruns > 2 ms per minute, CPU of the loop, sched.
 2. `wavepeer run` with N = 2, 3, 4, 8 peers in one process (3 DOF): step cost and period error.
-3. The highest control rate two peers (separate processes) sustain with p99 <= 10 % of the period.
+3. The highest control rate two peers (one `wavepeer run`) sustain with p99 <= 10 % of the period.
 4. Latency from one control thread's outgoing sample to the remote control thread's use of it,
    through the whole stack at 0 ms emulated delay, beside a raw UDP ping-pong in the same run.
 
@@ -17,7 +17,6 @@ preemption): p99.9 and max vary several-fold between repeats; read them as order
 from __future__ import annotations
 
 import argparse
-import asyncio
 import json
 import signal
 import socket
@@ -47,7 +46,7 @@ def _wp(*args: str, out: Path, err: Path) -> subprocess.Popen[bytes]:
 
 
 def serve_pair(duration: float, rate: int = 1000, delay: str | None = "0ms",
-               extra: tuple[str, ...] = ()) -> list[dict[str, Any]]:
+               extra: tuple[str, ...] = (), relay_extra: tuple[str, ...] = ()) -> list[dict[str, Any]]:
     """Two serve processes (through a relay when `delay` is given); their --json stats."""
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
@@ -55,7 +54,7 @@ def serve_pair(duration: float, rate: int = 1000, delay: str | None = "0ms",
         relay = None
         to1, to2 = p2, p1
         if delay is not None:
-            relay = _wp("netem", "--delay", delay, "--route", f"127.0.0.1:{r1}=127.0.0.1:{p2}",
+            relay = _wp("netem", "--delay", delay, *relay_extra, "--route", f"127.0.0.1:{r1}=127.0.0.1:{p2}",
                         "--route", f"127.0.0.1:{r2}=127.0.0.1:{p1}", out=tmp / "r.out", err=tmp / "r.err")
             deadline = time.monotonic() + 20
             while "netem: ready" not in (tmp / "r.err").read_text():
@@ -88,13 +87,13 @@ def serve_pair(duration: float, rate: int = 1000, delay: str | None = "0ms",
         return out
 
 
-def embedded(peers: int, dof: int, duration: float, netem: str = "delay 0ms") -> dict[str, Any]:
+def embedded(peers: int, dof: int, duration: float, netem: str = "delay 0ms", rate: int = 1000) -> dict[str, Any]:
     from wavepeer.runtime.config import RunConfig
     from wavepeer.runtime.embedded import EmbeddedRun
     from wavepeer.transport.loop import run
 
     emb = EmbeddedRun(RunConfig(peers=peers, dof=dof, duration_s=duration, netem=netem,
-                                reconstruction="hold"))
+                                reconstruction="hold", rate=rate))
     return run(emb.run())  # type: ignore[no-any-return]
 
 
@@ -171,28 +170,31 @@ def part2(a: argparse.Namespace) -> dict[str, Any]:
 
 
 def part3(a: argparse.Namespace) -> dict[str, Any]:
+    """2 peers in `wavepeer run` (one control thread, in-process relay at 0 ms), rising rates."""
     out: dict[str, Any] = {}
     best = None
-    for rate in (1000, 2000, 3000, 4000, 5000):
+    dur = min(a.duration, 5.0)
+    for rate in (1000, 2000, 3000, 4000):
         timings = []
+        ages = []
         for _ in range(a.repeats):
-            for s in serve_pair(min(a.duration, 5.0), rate=rate, delay=None,
-                                extra=("--packet-rate", "128", "--spin-us", str(min(500, 500_000 // rate)))):
-                timings.append(s["timing"])
-        summ = summarize(timings, min(a.duration, 5.0))
+            s = embedded(2, 1, dur, rate=rate)
+            timings.append(s["peers"][0]["timing"])
+            ages.append(s["peers"][0]["packets"]["age_steps"]["p50"])
+        summ = summarize(timings, dur)
+        summ["age_steps_p50"] = med(ages)
         ok = summ["p99_us"] <= 0.1 * 1e6 / rate
         summ["p99_within_10pct"] = ok
         out[str(rate)] = summ
-        if ok:
+        if ok and (best is None or rate > best):
             best = rate
-        else:
-            break
     out["highest_rate_hz"] = best
     return out
 
 
 def part4(a: argparse.Namespace) -> dict[str, Any]:
     transit: list[dict[str, Any]] = []
+    arrival: list[dict[str, Any]] = []
     ages = []
     result: dict[str, Any] = {}
 
@@ -202,6 +204,7 @@ def part4(a: argparse.Namespace) -> dict[str, Any]:
     for _ in range(a.repeats):
         for s in serve_pair(a.duration, delay="0ms"):
             transit.append(s["packets"]["transit_ms"])
+            arrival.append(s["packets"]["arrival_ms"])
             ages.append(s["packets"]["age_steps"]["p50"])
     t = threading.Thread(target=ping)
     t.start()
@@ -209,9 +212,13 @@ def part4(a: argparse.Namespace) -> dict[str, Any]:
     return {
         "stack_sample_to_use_p50_us": med([x["p50"] * 1e3 for x in transit]),
         "stack_sample_to_use_p99_us": med([x["p99"] * 1e3 for x in transit]),
+        "stack_sample_to_arrival_p50_us": med([x["p50"] * 1e3 for x in arrival]),
+        "stack_sample_to_arrival_p99_us": med([x["p99"] * 1e3 for x in arrival]),
         "age_steps_p50": med(ages),
         "raw_udp_one_way": result["raw"],
-        "note": "sample-to-use includes the wait for the receiver's next 1 ms tick (mean ~0.5 ms)",
+        "note": "through the relay process at 0 ms; arrival = remote control thread produced the "
+                "sample -> decoded on this event loop; use = this control thread delivered it "
+                "(includes the wait for the next tick: L >= 1 step by physics.md)",
     }
 
 
@@ -223,7 +230,7 @@ def main() -> None:
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     a = ap.parse_args()
     parts = {"1": ("two_processes_via_relay_1khz", part1), "2": ("embedded_n_peers_3dof", part2),
-             "3": ("highest_rate_two_processes", part3), "4": ("latency_at_0ms", part4)}
+             "3": ("highest_rate_embedded_2_peers", part3), "4": ("latency_at_0ms", part4)}
     out: dict[str, Any] = {"duration_s": a.duration, "repeats": a.repeats}
     for p in a.parts.split(","):
         name, fn = parts[p.strip()]
@@ -237,5 +244,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    asyncio.set_event_loop_policy(None)
+    from wavepeer.runtime.logs import configure_logging
+
+    configure_logging()  # warnings only
     main()

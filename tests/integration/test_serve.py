@@ -13,19 +13,26 @@ from live_helpers import Proc, free_ports, wavepeer
 # Tolerance of live vs virtual time (docs/RUNTIME.md, "Live vs simulated"). The live run
 # differs from the simulator only in timing: a few percent of the packets are used 1-3
 # steps later than the median latency L (event-loop and relay wake-ups, measured in each
-# peer's `age_steps`), and one step of latency moves these metrics by about 1.5-2.5 %
+# peer's `age_steps`). `hold`: one step of latency moves these metrics by about 1.5-2.5 %
 # (simulator at 200 vs 201 ms: coherency 0.00788 vs 0.00769 m, apparent mass 12.69 vs
-# 12.88 kg). Bounds of several such steps: coherency 15 %, apparent mass and travel 5 %.
-TOL = {"coherency_rms_m": 0.15, "apparent_mass_kg": 0.05, "cube_travel_m": 0.05}
+# 12.88 kg), so bounds of several such steps: coherency 15 %, mass and travel 5 %.
+# `passive` also reacts to the arrival jitter itself (a late packet leaves a step without a
+# wave): the simulator with +-0.3 ms of jitter moves coherency by 12 %, apparent mass by 6 %
+# and travel by 4 %; about twice that: 25 %, 12 %, 10 %.
+TOL = {
+    "hold": {"coherency_rms_m": 0.15, "apparent_mass_kg": 0.05, "cube_travel_m": 0.05},
+    "passive": {"coherency_rms_m": 0.25, "apparent_mass_kg": 0.12, "cube_travel_m": 0.10},
+}
 
 
-def test_two_peers_through_a_200ms_relay_agree_with_the_simulator(tmp_path: Path) -> None:
+@pytest.mark.parametrize("reconstruction", ["hold", "passive"])
+def test_two_peers_through_a_200ms_relay_agree_with_the_simulator(tmp_path: Path, reconstruction: str) -> None:
     p1, p2, r1, r2 = free_ports(4)
     relay = Proc(tmp_path, "relay", "netem", "--delay", "200ms", "--duration", "20s",
                  "--route", f"127.0.0.1:{r1}=127.0.0.1:{p2}", "--route", f"127.0.0.1:{r2}=127.0.0.1:{p1}")
     try:
         relay.wait_for("netem: ready")
-        common = ["--duration", "3s", "--reconstruction", "hold", "--json"]
+        common = ["--duration", "3s", "--reconstruction", reconstruction, "--json"]
         a = Proc(tmp_path, "p1", "serve", "--peer", "1", "--listen", f"127.0.0.1:{p1}",
                  "--remote", f"2=127.0.0.1:{r1}", "--record", "p1.csv", *common)
         b = Proc(tmp_path, "p2", "serve", "--peer", "2", "--listen", f"127.0.0.1:{p2}",
@@ -53,7 +60,7 @@ def test_two_peers_through_a_200ms_relay_agree_with_the_simulator(tmp_path: Path
     res = wavepeer("analyze", "p1.csv", "p2.csv", "--compare-sim", "--json", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     cmp = json.loads(res.stdout)["compare"]
-    for key, tol in TOL.items():
+    for key, tol in TOL[reconstruction].items():
         live, sim = cmp[key]["live"], cmp[key]["sim"]
         assert abs(live - sim) <= tol * abs(sim), (key, live, sim)
     assert cmp["unstable"] == {"live": False, "sim": False}

@@ -47,5 +47,6 @@ for _name, _module in {
     "analyze": "wavepeer.cli.analyze",
     "faults": "wavepeer.cli.faults",
     "keygen": "wavepeer.cli.keygen",
+    "blast": "wavepeer.cli.blast",
 }.items():
     register(_name, _module)

@@ -106,7 +106,8 @@ def build_config(model: type[M], config_path: Path | None, values: dict[str, Any
         return model(**merged)
     except ValidationError as err:
         errs = err.errors()
-        field = str(errs[0].get("loc", ("",))[0]) if errs else ""
+        loc = tuple(errs[0].get("loc") or ()) if errs else ()
+        field = str(loc[0]) if loc else ""
         cli_given = values.get(field) is not None
         line = config_error_line(err, str(config_path) if config_path and not cli_given else "")
         flag = FLAGS.get(field, "--" + field.replace("_", "-"))

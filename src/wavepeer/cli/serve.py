@@ -71,7 +71,7 @@ def command(peer: int | None, listen: str | None, remotes: tuple[str, ...], sess
     configure_logging(cfg.log_format, cfg.log_level)
     from wavepeer.runtime.peer import Peer
 
-    p = Peer(cfg)
+    p = Peer(cfg, record=record is not None)
     try:
         stats = run_async(p.run(), lambda: p.close("interrupted"))
     except SessionError as err:

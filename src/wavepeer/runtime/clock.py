@@ -23,6 +23,7 @@ SleepFn = Callable[[int], None]
 DEFAULT_SPIN_NS = 500_000
 OVERRUN_NS = 2_000_000
 HIST_BIN_NS = 1_000
+YIELD_GUARD_NS = 60_000  # with spin_yield: no GIL release in the last 60 us before a deadline
 HIST_BINS = 20_000  # 1 us bins up to 20 ms; later wakes land in the overflow bin
 
 
@@ -125,9 +126,9 @@ class TimerConfig:
     period_ns: int
     spin_ns: int = DEFAULT_SPIN_NS
     max_behind: int = 20  # slots the loop may catch up on; beyond that it skips
-    # Release the GIL on every spin iteration (time.sleep(0)): another Python thread of
-    # the process (the event loop, a second control thread) is not locked out for the
-    # 5 ms switch interval while this one spins.
+    # Release the GIL on every spin iteration (time.sleep(0)) until YIELD_GUARD_NS before
+    # the deadline: another Python thread of the process (the event loop, the relay, a
+    # second control thread) is not locked out for the whole spin.
     spin_yield: bool = False
 
     def __post_init__(self) -> None:
@@ -157,6 +158,10 @@ class DeadlineTimer:
         self._sleep = sleep
         self._yield: Callable[[], None] = (lambda: sleep(0)) if sleep is not sleep_ns else _yield_gil
         self.stats = stats if stats is not None else PeriodStats()
+        # A loop that spins for most of its period (high rates) would starve every other
+        # thread of the process of the GIL (measured at 2 kHz: packets 30 ms late), so it
+        # yields while spinning whatever spin_yield says.
+        self.yields = cfg.spin_yield or 4 * cfg.spin_ns > 3 * cfg.period_ns
 
     def deadline(self, slot: int) -> int:
         return self.start_ns + slot * self.cfg.period_ns
@@ -171,14 +176,15 @@ class DeadlineTimer:
             if lead > 0:
                 self._sleep(lead)
             t = now()
-            if cfg.spin_yield:
+            if self.yields:
+                # release the GIL while far from the deadline, spin hard for the last bit
                 yield_ = self._yield
-                while t < deadline:
+                guard = deadline - YIELD_GUARD_NS
+                while t < guard:
                     yield_()
                     t = now()
-            else:
-                while t < deadline:
-                    t = now()
+            while t < deadline:
+                t = now()
         late = t - deadline
         self.stats.add(late)
         behind = late // cfg.period_ns  # further slots whose deadline has passed too

@@ -77,8 +77,10 @@ class LiveConfig(BaseModel):
 
     @model_validator(mode="after")
     def _core_checks(self) -> LiveConfig:
+        from wavepeer.core.scenes import build_worlds
+
         try:
-            self.control()
+            build_worlds(self.control(), self.physical())  # also the stability bound
         except ConfigError as err:
             raise ValueError(str(err)) from None
         return self

@@ -40,10 +40,11 @@ MAX_AGE_STEPS = 4096
 
 
 class Inbound(NamedTuple):
-    """A checked incoming sample and its send time mapped to the local clock (ns)."""
+    """A checked incoming sample, its send time mapped to the local clock and its arrival (ns)."""
 
     sample: WaveSample
     sent_local_ns: int
+    arrived_ns: int = 0
 
 
 class Outbound(NamedTuple):
@@ -218,10 +219,16 @@ class ControlLoop:
             if n >= N:
                 break
             t_wake = now()
+            # A step takes what arrived by its scheduled time, not by when it ran: a late or
+            # caught-up tick sees the same packets it would have seen on time.
+            due = timer.deadline(n)
             for lw in worlds:
                 w = lw.world
                 box = lw.inbox
                 while box:
+                    head = box.peek()
+                    if head is None or head.arrived_ns > due:
+                        break
                     item = box.pop()
                     if item is None:
                         break

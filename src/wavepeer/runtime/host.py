@@ -99,6 +99,7 @@ class PeerNode:
         self.control_sent = 0
         self.rejected: Counter[str] = Counter()
         self.rtt = DelayRecorder(1 << 14)
+        self.arrival = DelayRecorder(1 << 16)  # remote control thread -> decoded here
         self.accepting = False
         self.established: asyncio.Future[Established] | None = None
         self.events: list[str] = []
@@ -145,7 +146,8 @@ class PeerNode:
         if prev is None or p.seq > prev[0]:
             self._last_rx[p.sender] = (p.seq, t_ns)
         sent_local = p.timestamp_ns - round(sess.offset_ns(p.sender))
-        self.inbox.push(Inbound(p.sample, sent_local))
+        self.arrival.add(t_ns - sent_local)
+        self.inbox.push(Inbound(p.sample, sent_local, t_ns))
 
     # ------------------------------------------------------------------ send
     def send_wave(self, item: Outbound) -> None:
@@ -213,13 +215,14 @@ class PeerNode:
             "inbox_dropped": self.inbox.dropped,
             "transport": self.transport.stats().as_dict(),
             "rtt_ms": _ms(self.rtt),
+            "arrival_ms": _ms(self.arrival),
         }
 
 
 def _ms(rec: DelayRecorder) -> dict[str, float | int]:
     s = rec.summary_us()
-    return {"samples": s["samples"], "p50": round(float(s["p50"]) / 1e3, 3),
-            "p99": round(float(s["p99"]) / 1e3, 3), "max": round(float(s["max"]) / 1e3, 3)}
+    return {"samples": s["samples"], "p50": round(float(s["p50"]) / 1e3, 4),
+            "p99": round(float(s["p99"]) / 1e3, 4), "max": round(float(s["max"]) / 1e3, 4)}
 
 
 def traces_of(worlds: Sequence[LocalWorld], specs: Sequence[WorldSpec], dt: float) -> Traces:

@@ -39,10 +39,11 @@ class Peer:
     """One peer of a live session; `config` is a PeerConfig or a mapping of its fields."""
 
     def __init__(self, config: PeerConfig | Mapping[str, Any], *,
-                 transport: DatagramTransport | None = None, record: bool = True) -> None:
+                 transport: DatagramTransport | None = None, record: bool | None = None) -> None:
         self.config = config if isinstance(config, PeerConfig) else PeerConfig(**dict(config))
         self._transport = transport
-        self._record = record
+        # Recording keeps every step's rows in memory: by default only for bounded runs.
+        self._record = record if record is not None else self.config.duration_s is not None
         self.live: _Live | None = None
         self._task: asyncio.Task[dict[str, Any]] | None = None
         self._stats: dict[str, Any] | None = None

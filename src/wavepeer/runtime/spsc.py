@@ -47,6 +47,13 @@ class SpscQueue(Generic[T]):
         except IndexError:
             return None
 
+    def peek(self) -> T | None:
+        """The oldest item without removing it (the consumer side)."""
+        try:
+            return self._q[0]
+        except IndexError:
+            return None
+
     def drain(self) -> list[T]:
         """Everything queued now (the consumer side)."""
         out: list[T] = []

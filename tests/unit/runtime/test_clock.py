@@ -91,3 +91,20 @@ def test_bad_timer_config() -> None:
         TimerConfig(0)
     with pytest.raises(ConfigError):
         TimerConfig(MS, spin_ns=-1)
+
+
+def test_spin_yields_only_when_far_from_the_deadline() -> None:
+    clock = ManualClock(0, read_ns=10_000)
+    yields: list[int] = []
+    timer = DeadlineTimer(TimerConfig(MS, 500_000, spin_yield=True), 5 * MS, clock.now, clock.sleep)
+    timer._yield = lambda: yields.append(clock.t)
+    timer.next()
+    assert yields and all(t < 5 * MS - 60_000 for t in yields)
+    assert 5 * MS <= clock.t <= 5 * MS + 10_000
+
+
+def test_a_loop_that_spins_most_of_its_period_always_yields() -> None:
+    clock = ManualClock(0)
+    at_2khz = DeadlineTimer(TimerConfig(500_000, 500_000), 0, clock.now, clock.sleep)
+    at_1khz = DeadlineTimer(TimerConfig(MS, 500_000), 0, clock.now, clock.sleep)
+    assert at_2khz.yields and not at_1khz.yields

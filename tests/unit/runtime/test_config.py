@@ -84,3 +84,10 @@ def test_cli_bad_toml_value_exits_2_naming_file_and_field(tmp_path: Path) -> Non
     f.write_text("peer = [\n")
     r = CliRunner().invoke(serve_command, ["--config", str(f)])
     assert r.exit_code == 2 and "not valid TOML" in r.output
+
+
+def test_cli_model_level_error_is_one_line() -> None:
+    r = CliRunner().invoke(run_command, ["--peers", "14"])
+    assert r.exit_code == 2
+    errors = [ln for ln in r.output.splitlines() if ln.startswith("Error")]
+    assert len(errors) == 1 and "stability bound" in errors[0]

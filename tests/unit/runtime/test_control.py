@@ -23,9 +23,10 @@ def _setup(control: ControlParams, clock: ManualClock, n_steps: int) -> tuple[Co
     by_peer = {lw.peer: lw for lw in worlds}
     outbox: SpscQueue[Outbound] = SpscQueue(64)
 
-    def loopback() -> None:  # zero network delay: the sample is in the inbox for the next step
+    def loopback() -> None:  # zero network delay: arrives the moment it was produced
         for item in outbox.drain():
-            by_peer[item.sample.receiver].inbox.push(Inbound(item.sample, item.produced_ns))
+            by_peer[item.sample.receiver].inbox.push(
+                Inbound(item.sample, item.produced_ns, item.produced_ns))
 
     loop = ControlLoop(worlds, n_steps=n_steps, period_ns=control.dt_ns, start_ns=5 * MS,
                        outbox=outbox, wake=loopback, fifo_priority=None, freeze_gc=False,
@@ -76,6 +77,10 @@ def test_a_long_stall_skips_steps_but_keeps_rows_aligned() -> None:
     assert st.overruns == 1
     assert loop.steps == 400 - st.skipped
     assert loop.last_step == 399
+    # steps caught up after the stall run at once, but a sample counts as arrived when it
+    # was produced: it waits for the first step scheduled after that (ages > 1 here only)
+    ages = worlds[0].age_summary()
+    assert ages["min"] == 1 and ages["max"] is not None and ages["max"] > 1
     for lw in worlds:  # one state row per session step (+ the final state): recordings align
         assert len(lw.state_rows) == 401
         assert len(lw.step_rows) == 400

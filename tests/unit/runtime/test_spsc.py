@@ -82,3 +82,10 @@ async def test_waker_coalesces_to_one_pending_call() -> None:
     await asyncio.sleep(0)
     assert waker.wakes == 2
     assert fired == [500, 1]
+
+
+def test_peek_does_not_consume() -> None:
+    q: SpscQueue[int] = SpscQueue(2)
+    assert q.peek() is None
+    q.push(4)
+    assert q.peek() == 4 and len(q) == 1
