@@ -35,6 +35,10 @@ class _LazyGroup(click.Group):
 @click.version_option(__version__, prog_name="wavepeer")
 def main() -> None:
     """Peer-to-peer networked haptics: remote dynamic proxies over wave variables."""
+    # Quiet by default: warnings and errors only, on stderr (`serve`/`run` take --log-level).
+    from wavepeer.runtime.logs import configure_logging
+
+    configure_logging()
 
 
 # Registered subcommands (module path -> `command`).
