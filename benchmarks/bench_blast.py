@@ -45,9 +45,10 @@ def wavepeer(*args: str) -> list[str]:
 
 
 def one_session(tmp: Path, key: Path, duration: float, blast_rate: float | None,
-                spoof: bool, seed: int) -> dict[str, Any]:
+                spoof: bool, seed: int, recon: str) -> dict[str, Any]:
     p1, p2 = free_ports(2)
-    common = ["--duration", f"{duration}s", "--key-file", str(key), "--json"]
+    common = ["--duration", f"{duration}s", "--key-file", str(key), "--reconstruction", recon,
+              "--json"]
     procs = []
     with (tmp / "p1.out").open("w") as o1, (tmp / "p2.out").open("w") as o2, \
             (tmp / "p1.err").open("w") as e1, (tmp / "p2.err").open("w") as e2:
@@ -95,6 +96,7 @@ def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
         "overruns_2ms": med(lambda r: t(r).get("overruns_2ms", 0)),
         "skipped": med(lambda r: t(r).get("skipped", 0)),
         "control_cpu_percent": med(lambda r: t(r).get("cpu_percent", 0)),
+        "outside_control_cpu_percent": med(lambda r: r["peer1"]["cpu_percent"]["outside_control"]),
         "coherency_rms_mm": med(lambda r: r["metrics"]["coherency_rms_m"] * 1e3),
         "coherency_max_mm": med(lambda r: r["metrics"]["coherency_max_m"] * 1e3),
         "genuine_received": med(lambda r: r["peer1"]["packets"]["received"]),
@@ -111,6 +113,8 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--rate", type=float, default=20000.0, help="blast datagrams/s")
     ap.add_argument("--duration", type=float, default=5.0, help="session seconds")
+    ap.add_argument("--reconstruction", choices=["hold", "passive"], default="hold",
+                    help="hold: coherency varies less between clean live runs (see RELIABILITY.md)")
     ap.add_argument("--no-spoof", action="store_true", help="do not spoof the member's address (root)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
@@ -125,27 +129,31 @@ def main() -> None:
             order = [None, a.rate] if i % 2 == 0 else [a.rate, None]
             for rate in order:
                 t0 = time.monotonic()
-                r = one_session(tmp, key, a.duration, rate, spoof, seed=i)
+                r = one_session(tmp, key, a.duration, rate, spoof, seed=i, recon=a.reconstruction)
                 (blasted if rate else clean).append(r)
                 if not a.json:
                     kind = "blast" if rate else "clean"
                     pe = r["peer1"]["timing"]["period_error_us"]
                     print(f"repeat {i} {kind:5s}: p99 {pe['p99']:.0f} us, p99.9 {pe['p999']:.0f} us, "
-                          f"coherency {r['metrics']['coherency_rms_m'] * 1e3:.2f} mm "
+                          f"coherency {r['metrics']['coherency_rms_m'] * 1e3:.2f} mm, "
+                          f"link energy min {r['metrics']['link_energy_min_j'] * 1e3:.2f} mJ "
                           f"({time.monotonic() - t0:.1f} s)", file=sys.stderr)
     out = {"rate_hz": a.rate, "duration_s": a.duration, "spoof": spoof,
+           "reconstruction": a.reconstruction,
            "clean": summarise(clean), "blast": summarise(blasted)}
     if a.json:
         print(json.dumps(out))
         return
     c, b = out["clean"], out["blast"]
-    print(f"{a.repeat} repeats, {a.duration:g} s sessions, blast {a.rate:g}/s (spoof: {spoof})")
+    print(f"{a.repeat} repeats, {a.duration:g} s sessions ({a.reconstruction}), blast {a.rate:g}/s "
+          f"(spoof: {spoof}); medians")
     print(f"{'':28s} {'clean':>12s} {'blast':>12s}")
     for label, key_ in (("period error p50 (us)", "p50"), ("period error p99 (us)", "p99"),
                         ("period error p99.9 (us)", "p999"), ("period error max (us)", "max")):
         print(f"{label:28s} {c['period_error_us'][key_]:12.1f} {b['period_error_us'][key_]:12.1f}")
     for label, key_ in (("overruns > 2 ms", "overruns_2ms"), ("skipped ticks", "skipped"),
                         ("control CPU %", "control_cpu_percent"),
+                        ("CPU % outside control", "outside_control_cpu_percent"),
                         ("coherency RMS (mm)", "coherency_rms_mm"),
                         ("coherency max (mm)", "coherency_max_mm"),
                         ("genuine packets received", "genuine_received"),

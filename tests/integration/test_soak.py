@@ -37,7 +37,9 @@ def test_ten_minutes_under_blast_memory_and_timing_stay_stable(tmp_path: Path) -
             p.kill()
     s1, s2 = a.json(), b.json()
     for s, other in ((s1, s2), (s2, s1)):
-        assert s["ended_by"] == "duration" and s["steps"] == SOAK_S * 1000
+        t = s["timing"]
+        # every slot ran or was skipped (host stalls beyond max_behind), none lost
+        assert s["ended_by"] == "duration" and s["steps"] + t["skipped"] == SOAK_S * 1000
         assert not s["final"]["non_finite"]
         rss = s["rss_kb"]
         # no --record: nothing grows with time; 16 MB covers allocator noise and warm-up
@@ -45,7 +47,6 @@ def test_ten_minutes_under_blast_memory_and_timing_stay_stable(tmp_path: Path) -
         assert rss["max"] - rss["end"] < 16_384, rss
         assert s["packets"]["received"] >= other["packets"]["sent"] - 3
         assert s["packets"]["inbox_dropped"] == 0
-        t = s["timing"]
         # host preemption gives rare multi-ms stalls; over 10 minutes they stay rare
         assert t["skipped"] <= SOAK_S, t
         assert s["watchdog"]["peers"][str(3 - s["peer"])]["times_stale"] == 0

@@ -16,8 +16,10 @@ FADE_STEPS = 300  # the default 0.3 s fade at 1 kHz
 
 
 def _csv(path: Path) -> dict[str, np.ndarray]:
-    names = path.read_text().split("\n", 1)[0].split(",")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    lines = path.read_text().splitlines()
+    names = lines[0].split(",")
+    rows = [[float(v) if v else np.nan for v in ln.split(",")] for ln in lines[1:-1]]  # last: state only
+    data = np.asarray(rows)
     return {n: data[:, i] for i, n in enumerate(names)}
 
 

@@ -27,7 +27,8 @@ M = TypeVar("M")
 # pydantic field -> CLI flag, for error messages
 FLAGS = {"duration_s": "--duration", "spin_us": "--spin-us", "stale_timeout_s": "--stale-timeout",
          "log_format": "--log-format", "log_level": "--log-level", "remotes": "--remote",
-         "params": "--param", "realtime": "--no-realtime"}
+         "params": "--param", "realtime": "--no-realtime", "key_file": "--key-file",
+         "watchdog_stale_s": "--watchdog-stale", "watchdog_fade_s": "--watchdog-fade"}
 
 
 def live_options(f: F) -> F:
@@ -57,6 +58,13 @@ def live_options(f: F) -> F:
                      help="spin this long before each deadline [default: 500]"),
         click.option("--no-realtime", is_flag=True, default=False,
                      help="do not ask for SCHED_FIFO / 1 ns timer slack"),
+        click.option("--key-file", type=click.Path(dir_okay=False), default=None,
+                     help="pre-shared key (`wavepeer keygen`): every datagram carries a MAC, "
+                          "datagrams without a valid one are dropped and counted"),
+        click.option("--watchdog-stale", type=float, default=None,
+                     help="seconds of silence before a peer's links fade out [default: 0.5]"),
+        click.option("--watchdog-fade", type=float, default=None,
+                     help="seconds of the fade out, and back in when packets return [default: 0.3]"),
         click.option("--json", "as_json", is_flag=True, help="print ONE JSON object at exit"),
         click.option("--log-format", type=click.Choice(["console", "json"]), default=None,
                      help="log format on stderr [default: console]"),
@@ -79,7 +87,8 @@ def live_values(kw: dict[str, Any]) -> dict[str, Any]:
         "packet_rate": kw.pop("packet_rate"), "reconstruction": kw.pop("reconstruction"),
         "device_link": kw.pop("device_link"), "seed": kw.pop("seed"),
         "spin_us": kw.pop("spin_us"), "log_format": kw.pop("log_format"),
-        "log_level": kw.pop("log_level"),
+        "log_level": kw.pop("log_level"), "key_file": kw.pop("key_file"),
+        "watchdog_stale_s": kw.pop("watchdog_stale"), "watchdog_fade_s": kw.pop("watchdog_fade"),
         "params": {name: v[0] for name, v in params} or None,
     }
     if kw.pop("no_realtime"):

@@ -15,6 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from wavepeer.core.params import ControlParams, PhysicalParams
 from wavepeer.errors import ConfigError
+from wavepeer.runtime.watchdog import WatchdogConfig
 from wavepeer.transport.base import Address, parse_address
 
 LogFormat = Literal["console", "json"]
@@ -48,6 +49,9 @@ class LiveConfig(BaseModel):
     hello_rounds: int = Field(5, ge=1, le=64)
     start_lead_s: float = Field(0.3, ge=0, le=60)
     key: str | None = Field(None, description="pre-shared MAC key, hex (2..128 digits)")
+    key_file: str | None = Field(None, description="pre-shared key file (`wavepeer keygen`, mode 0600)")
+    watchdog_stale_s: float = Field(0.5, gt=0, le=3600, description="silence before a peer's links fade out")
+    watchdog_fade_s: float = Field(0.3, gt=0, le=60, description="duration of the fade out / back in")
     log_format: LogFormat = "console"
     log_level: LogLevel = "warning"
 
@@ -64,6 +68,20 @@ class LiveConfig(BaseModel):
             raise ValueError("must be 1..64 bytes")
         return v
 
+    @field_validator("key_file")
+    @classmethod
+    def _key_file(cls, v: str | None) -> str | None:
+        if v is None:
+            return v
+        from wavepeer.errors import KeyFileError
+        from wavepeer.security.keys import load_key_file
+
+        try:
+            load_key_file(v)
+        except KeyFileError as err:
+            raise ValueError(err.message) from None
+        return v
+
     @field_validator("params")
     @classmethod
     def _known_params(cls, v: dict[str, float]) -> dict[str, float]:
@@ -78,6 +96,9 @@ class LiveConfig(BaseModel):
     @model_validator(mode="after")
     def _core_checks(self) -> LiveConfig:
         from wavepeer.core.scenes import build_worlds
+
+        if self.key is not None and self.key_file is not None:
+            raise ValueError("give the key either inline (key) or as a file (key_file), not both")
 
         try:
             build_worlds(self.control(), self.physical())  # also the stability bound
@@ -100,7 +121,16 @@ class LiveConfig(BaseModel):
 
     @property
     def key_bytes(self) -> bytes | None:
+        """The pre-shared key (from `key_file` or the inline hex `key`), None without."""
+        if self.key_file is not None:
+            from wavepeer.security.keys import load_key_file
+
+            return load_key_file(self.key_file)
         return bytes.fromhex(self.key) if self.key else None
+
+    def watchdog(self) -> WatchdogConfig:
+        """The liveness watchdog's configuration (`wavepeer.runtime.watchdog`)."""
+        return WatchdogConfig.from_seconds(self.watchdog_stale_s, self.watchdog_fade_s)
 
 
 class PeerConfig(LiveConfig):
@@ -138,6 +168,15 @@ class PeerConfig(LiveConfig):
             raise ValueError(f"remote peer {bad[0]} is outside 1..{self.peers}")
         if not self.remotes:
             raise ValueError("at least one remote is needed (--remote PEER=HOST:PORT)")
+        listen = self.listen_address
+        if _is_loopback(listen[0]):
+            for rid, addr in sorted(self.remote_addresses().items()):
+                if not _is_loopback(addr[0]):
+                    raise ValueError(
+                        f"remote peer {rid} at {addr[0]}:{addr[1]} is on another host but this "
+                        f"peer listens on loopback {listen[0]}:{listen[1]}, which it cannot "
+                        f"reach: listen on an address it can reach, e.g. --listen "
+                        f"0.0.0.0:{listen[1]} (binding wider than loopback is explicit)")
         return self
 
     @property
@@ -164,6 +203,22 @@ class RunConfig(LiveConfig):
         except ConfigError as err:
             raise ValueError(str(err)) from None
         return v
+
+
+def _is_loopback(host: str) -> bool:
+    """True for 127.0.0.0/8, ::1 and names that resolve only to them ("localhost")."""
+    import ipaddress
+    import socket
+
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        pass
+    try:
+        infos = socket.getaddrinfo(host, None, proto=socket.IPPROTO_UDP)
+    except OSError:
+        return False
+    return bool(infos) and all(ipaddress.ip_address(i[4][0]).is_loopback for i in infos)
 
 
 def _address(text: str) -> Address:

@@ -33,6 +33,7 @@ from wavepeer.runtime.clock import (
     tune_thread,
 )
 from wavepeer.runtime.spsc import SpscQueue
+from wavepeer.runtime.watchdog import GainFollower
 
 _log = structlog.get_logger("wavepeer.runtime.control")
 
@@ -80,6 +81,7 @@ class LocalWorld:
     age_hist: list[int] = field(default_factory=lambda: [0] * (MAX_AGE_STEPS + 1))
     transit: DelayRecorder = field(default_factory=lambda: DelayRecorder(1 << 16))
     snapshot: Snapshot | None = None
+    gains: GainFollower | None = None  # the watchdog's link-gain ramps, applied every tick
 
     @property
     def peer(self) -> int:
@@ -239,6 +241,9 @@ class ControlLoop:
                     lw.transit.add(t_wake - item.sent_local_ns)
                     if not w.deliver(s):
                         lw.stale += 1
+                gains = lw.gains
+                if gains is not None:  # at the nominal time: a function of the step index
+                    gains.apply(due)
                 if lw.record:
                     rows = lw.state_rows
                     if n > last + 1 and rows:  # skipped slots: hold the last rows

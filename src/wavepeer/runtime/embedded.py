@@ -76,12 +76,18 @@ class EmbeddedRun:
                     await imp.open()
                     sending[p] = imp
             nodes = []
+            key = cfg.key_bytes
             for p in peers:
                 remotes = tuple(q for q in peers if q != p)
+                # every source is known here: pin each member to its socket, and map the
+                # relay socket that forwards q's waves to p onto q's own address
+                alias = {wave_addr[q][p]: addr[q] for q in remotes if wave_addr[q][p] != addr[p]}
                 node = PeerNode(session_config(cfg, p, remotes), sending[p],
                                 {q: addr[q] for q in remotes},
                                 {q: wave_addr[p][q] for q in remotes},
-                                key=cfg.key_bytes, control_send=udp[p])
+                                key=key, control_send=udp[p],
+                                members={q: addr[q] for q in remotes}, source_alias=alias,
+                                roam=False, watchdog=cfg.watchdog())
                 if sending[p] is not udp[p]:
                     sending[p].on_datagram = node.on_datagram
                 nodes.append(node)

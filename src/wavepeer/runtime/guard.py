@@ -2,7 +2,7 @@
 
 `NodeGuard` bundles what a `PeerNode` runs for every datagram and every ticker round:
 `Gate.admit` before anything is decoded for the session (so nothing a stranger sends
-reaches the control thread), the liveness `Watchdog` fed by admitted packets only (a
+reaches the control thread), the liveness `Watchdog` fed by admitted wave packets only (a
 flood of forgeries cannot keep a dead peer "alive"), and a VmRSS sampler so that the stats
 show memory staying bounded under a flood.
 """
@@ -17,7 +17,7 @@ import structlog
 from wavepeer.runtime.watchdog import GainFollower, Watchdog, WatchdogConfig, WatchdogEvent
 from wavepeer.security.gate import Admitted, Gate, GateLimits
 from wavepeer.transport.base import Address
-from wavepeer.wire import Packet
+from wavepeer.wire import Packet, WavePacket
 
 _log = structlog.get_logger("wavepeer.runtime.guard")
 
@@ -95,7 +95,9 @@ class NodeGuard:
         if type(r) is Admitted:
             p = r.packet
             wd = self.watchdog
-            if wd is not None:
+            # only waves: a HELLO from a restarted incarnation that is then refused must not
+            # count as the link coming back
+            if wd is not None and type(p) is WavePacket:
                 wd.heard(p.sender, t_ns)
             return p
         return None

@@ -1,9 +1,11 @@
 """The asyncio side of live runs: one `PeerNode` per local peer, one control thread.
 
-A `PeerNode` owns a datagram transport and a `Session`. It decodes every datagram on the
-event-loop thread, checks it (session id, sender is a member, receiver is us, dof) and
-only then hands WAVE samples to the control thread's inbox; bad bytes become a counted
-drop by reason, never an exception. `LiveRun` handshakes every node, starts the control
+A `PeerNode` owns a datagram transport and a `Session`. Every datagram passes the
+admission gate (`wavepeer.runtime.guard.NodeGuard`: size, rate buckets, session, receiver,
+member, source pinning, replay window, MAC, full decode, dof) on the event-loop thread,
+and only admitted WAVE samples reach the control thread's inbox; bad bytes become a
+counted drop by reason, never an exception. Admitted packets feed the liveness watchdog,
+whose link-gain ramps the control thread applies every tick. `LiveRun` handshakes every node, starts the control
 thread at the common start time, sends outgoing samples as the thread produces them
 (coalesced wake-ups) and, at the end, says BYE and collects the stats.
 """
@@ -24,9 +26,10 @@ import structlog
 from wavepeer.core.params import ControlParams, PhysicalParams
 from wavepeer.core.scenes import build_worlds, human_force
 from wavepeer.core.world import PeerWorld, WorldSpec
-from wavepeer.errors import DecodeError, SessionError
+from wavepeer.errors import SessionError
 from wavepeer.netem.timing import DelayRecorder
 from wavepeer.runtime.control import ControlLoop, Inbound, LocalWorld, Outbound, Snapshot
+from wavepeer.runtime.guard import NodeGuard
 from wavepeer.runtime.session import (
     Action,
     Dropped,
@@ -41,14 +44,29 @@ from wavepeer.runtime.session import (
     SessionConfig,
 )
 from wavepeer.runtime.spsc import LoopWaker, SpscQueue
+from wavepeer.runtime.watchdog import WatchdogConfig
 from wavepeer.sim.runner import AXES, Traces, _link_energy_columns, _state_columns, _step_columns
 from wavepeer.transport.base import Address, DatagramTransport
-from wavepeer.wire import WavePacket, decode, encode, params_digest, rtt_from_echo
+from wavepeer.wire import WavePacket, encode, params_digest, rtt_from_echo
 
 _log = structlog.get_logger("wavepeer.runtime")
 
 MAX_HOLD_NS = 2**32 - 1
 TICK_S = 0.01
+
+
+def seq_epoch() -> int:
+    """First sequence number of this process: microseconds of the wall clock.
+
+    Every packet to a remote (HELLO, WAVE, BYE alike) takes the next number of one counter
+    per link, so the receiver's replay window sees one increasing stream; starting at the
+    wall clock in microseconds makes a restarted process continue above everything its
+    previous incarnation sent (it sends far fewer than 10**6 packets per second), so the
+    other peers' replay windows accept it without being reset (DTLS epochs serve the same
+    purpose). A wall clock stepped backwards across a restart defeats this: the new
+    process is then refused as `replay_too_old` until it catches up, never accepted twice.
+    """
+    return time.time_ns() // 1_000
 
 
 def params_hash(control: ControlParams, phys: PhysicalParams) -> bytes:
@@ -83,7 +101,18 @@ class PeerNode:
         key: bytes | None = None,
         control_send: DatagramTransport | None = None,
         inbox_capacity: int = 256,
+        members: Mapping[int, Address | None] | None = None,
+        source_alias: Mapping[Address, Address] | None = None,
+        roam: bool = False,
+        watchdog: WatchdogConfig | None = None,
     ) -> None:
+        """`members`: each remote's pinned source address, or None to learn it from its first
+        authenticated datagram (the default: with a relay in between, packets do not come
+        from the address we send to). `source_alias` maps extra source addresses to the
+        member address they stand for (the embedded relay forwards from its own sockets).
+        `roam` lets a member's address move after an authenticated new packet (a peer
+        restarted on another port could then rejoin); off by default: pinning refuses a
+        member's id from any other address before the MAC is even computed."""
         self.peer = cfg.peer
         self.cfg = cfg
         self.session = Session(cfg)
@@ -105,14 +134,21 @@ class PeerNode:
         self.events: list[str] = []
         self._sent_at: dict[tuple[int, int], int] = {}
         self._last_rx: dict[int, tuple[int, int]] = {}  # remote -> (seq, local rx time)
+        pinned = members if members is not None else dict.fromkeys(cfg.remotes)
+        self.guard = NodeGuard(cfg.session_id, cfg.peer, pinned, key, dof=self.dof,
+                               roam=roam,
+                               watchdog=watchdog)
+        self._alias = dict(source_alias or {})
+        epoch = seq_epoch()
+        self._tx_seq = dict.fromkeys(cfg.remotes, epoch)
         transport.on_datagram = self.on_datagram
 
     # ------------------------------------------------------------------ receive
     def on_datagram(self, data: bytes, addr: Address, t_ns: int) -> None:
-        try:
-            p = decode(data, self.key)
-        except DecodeError as err:
-            self.rejected[str(getattr(err.reason, "value", err.reason))] += 1
+        if self._alias:
+            addr = self._alias.get(addr, addr)
+        p = self.guard.admit(data, addr, t_ns)
+        if p is None:  # refused and counted by the gate
             return
         if isinstance(p, WavePacket):
             self._on_wave(p, t_ns)
@@ -120,19 +156,8 @@ class PeerNode:
         self.perform(self.session.handle(p, t_ns))
 
     def _on_wave(self, p: WavePacket, t_ns: int) -> None:
+        # session, receiver, sender membership, source, replay, MAC and dof: checked by the gate
         sess = self.session
-        if p.session != self.cfg.session_id:
-            self.rejected["wrong_session"] += 1
-            return
-        if p.receiver != self.peer:
-            self.rejected["wrong_receiver"] += 1
-            return
-        if p.sender not in sess.remotes:
-            self.rejected["not_member"] += 1
-            return
-        if p.dof != self.dof:
-            self.rejected["bad_dof"] += 1
-            return
         if not self.accepting:
             self.rejected["not_running"] += 1
             return
@@ -164,20 +189,27 @@ class PeerNode:
             echo, hold = last[0], now - last[1]
         pkt = WavePacket.from_sample(s, session=self.cfg.session_id, timestamp_ns=item.produced_ns,
                                      echo_seq=echo, hold_ns=hold, dof=self.dof)
-        self.transport.send(encode(pkt, self.key), addr)
+        seq = self._next_seq(s.receiver)
+        self.transport.send(encode(pkt._replace(seq=seq), self.key), addr)
         self.sent += 1
         sent_at = self._sent_at
-        sent_at[(s.receiver, s.seq)] = now
+        sent_at[(s.receiver, seq)] = now
         if len(sent_at) > 512:  # bounded: forget the oldest
             for k in list(sent_at)[:256]:
                 del sent_at[k]
+
+    def _next_seq(self, remote: int) -> int:
+        seq = self._tx_seq.get(remote, 0) + 1
+        self._tx_seq[remote] = seq
+        return seq
 
     def perform(self, actions: Sequence[Action]) -> None:
         for a in actions:
             if isinstance(a, Send):
                 addr = self.control_addr.get(a.to)
                 if addr is not None:
-                    self.control_send.send(encode(a.packet, self.key), addr)
+                    pkt = a.packet._replace(seq=self._next_seq(a.to))
+                    self.control_send.send(encode(pkt, self.key), addr)
                     self.control_sent += 1
             elif isinstance(a, Established):
                 _log.info("session established", peer=self.peer, start_ns=a.start_ns,
@@ -206,12 +238,24 @@ class PeerNode:
     def all_left(self) -> bool:
         return all(r.left is not None for r in self.session.remotes.values())
 
+    def poll_guard(self, now_ns: int) -> None:
+        """Ticker round of the gate/watchdog side: events into the session's event list."""
+        for e in self.guard.poll(now_ns):
+            if e.kind == "stale":
+                self.events.append(f"watchdog: peer {e.peer} stale after "
+                                   f"{e.silent_ns / 1e6:.0f} ms, links fading out")
+            else:
+                self.events.append(f"watchdog: peer {e.peer} recovered after "
+                                   f"{e.stale_ns / 1e6:.0f} ms stale, links fading in")
+
     def packet_stats(self) -> dict[str, Any]:
+        rejected = Counter(self.rejected)
+        rejected.update(self.guard.rejected())
         return {
             "sent": self.sent,
             "received": self.received,
             "control_sent": self.control_sent,
-            "rejected": dict(sorted(self.rejected.items())),
+            "rejected": dict(sorted(rejected.items())),
             "inbox_dropped": self.inbox.dropped,
             "transport": self.transport.stats().as_dict(),
             "rtt_ms": _ms(self.rtt),
@@ -292,6 +336,8 @@ class LiveRun:
         self.error: BaseException | None = None
         self.handshake_s: float | None = None
         self.ended_by = "duration"
+        self._cpu0 = (time.monotonic_ns(), time.process_time_ns())
+        self.joined_step: int | None = None  # set when joining a session already running
 
     @property
     def n_steps(self) -> int:
@@ -319,6 +365,7 @@ class LiveRun:
             now = time.monotonic_ns()
             for node in self.nodes:
                 node.perform(node.session.tick(now))
+                node.poll_guard(now)
             await asyncio.sleep(TICK_S)
 
     async def run(self) -> dict[str, Any]:
@@ -364,18 +411,31 @@ class LiveRun:
                     node.send_wave(item)
 
         waker = LoopWaker(loop, flush)
-        self.worlds = [
-            LocalWorld(PeerWorld(spec), human_force(control, self.phys, spec.peer), node.inbox,
-                       record=t.record)
-            for spec, node in zip(self.specs, self.nodes, strict=True)
-        ]
         assert self.start_ns is not None
+        self.worlds = []
+        for spec, node in zip(self.specs, self.nodes, strict=True):
+            world = PeerWorld(spec)
+            node.guard.start(self.start_ns)
+            self.worlds.append(LocalWorld(world, human_force(control, self.phys, spec.peer),
+                                          node.inbox, record=t.record,
+                                          gains=node.guard.follower(world.set_link_gain)))
         ctl = ControlLoop(self.worlds, n_steps=self.n_steps, period_ns=control.dt_ns,
                           start_ns=self.start_ns, outbox=outbox, wake=waker.wake,
                           spin_ns=t.spin_ns, max_behind=t.max_behind, spin_yield=t.spin_yield,
                           fifo_priority=10 if t.realtime else None, freeze_gc=t.freeze_gc)
         self.loop_thread = ctl
         self.waker = waker
+        late = time.monotonic_ns() - self.start_ns
+        if late > 2 * control.dt_ns:
+            # Joining a session that already runs (this peer restarted): adopt its current
+            # step instead of racing through the missed ones, and fade every link in.
+            first = late // control.dt_ns + 1
+            ctl.timer.slot = first
+            self.joined_step = int(first)
+            for node in self.nodes:
+                if node.guard.watchdog is not None:
+                    node.guard.watchdog.fade_in(self.start_ns + first * control.dt_ns)
+            _log.warning("joined a running session", step=int(first), late_s=round(late / 1e9, 3))
         for node in self.nodes:
             node.accepting = True
         ctl.start()
@@ -420,7 +480,23 @@ class LiveRun:
         sess = node.session.summary()
         sess["handshake_s"] = None if self.handshake_s is None else round(self.handshake_s, 3)
         sess["events"] = list(node.events)
+        sess["joined_step"] = self.joined_step
         out["session"] = sess
+        guard = node.guard.stats(time.monotonic_ns())
+        wall = time.monotonic_ns() - self._cpu0[0]
+        proc = time.process_time_ns() - self._cpu0[1]
+        ctl_cpu = ctl.cpu_ns if ctl is not None else 0
+        # everything but the control thread: the event loop (gate, session, sends) and the rest
+        out["cpu_percent"] = {"process": round(100 * proc / wall, 1) if wall else 0.0,
+                              "outside_control": round(100 * (proc - ctl_cpu) / wall, 1) if wall else 0.0}
+        out["packets"]["gate"] = guard["gate"]
+        out["rss_kb"] = guard["rss_kb"]
+        if "watchdog" in guard:
+            out["watchdog"] = guard["watchdog"]
+        g = self.worlds[index].gains if index < len(self.worlds) else None
+        if g is not None:
+            out["gain"] = {"min": round(g.min_gain, 6), "max_change_per_step": round(g.max_change, 9),
+                           "changes": g.changes}
         return out
 
     def stats(self) -> dict[str, Any]:

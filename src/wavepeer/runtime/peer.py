@@ -57,7 +57,7 @@ class Peer:
         try:
             remotes = cfg.remote_addresses()
             node = PeerNode(session_config(cfg, cfg.peer, tuple(remotes)), tr, remotes,
-                            key=cfg.key_bytes)
+                            key=cfg.key_bytes, watchdog=cfg.watchdog())
             self.live = _Live([node], cfg.control(), cfg.physical(), cfg.duration_s,
                               timing_options(cfg, self._record))
             stats = await self.live.run()

@@ -181,6 +181,8 @@ class _Remote:
     left: str | None = None
     refused: bool = False
     has_start: bool = False  # (leader) this member acknowledged the start time
+    running_start_ns: int = 0  # a member already running advertised its start (its clock)
+    rejoins: int = 0  # matching HELLOs from a fresh incarnation while we run
 
     @property
     def best(self) -> ClockEstimate | None:
@@ -244,6 +246,14 @@ class Session:
         return Send(to, ByePacket(c.session_id, c.peer, to, self._next_seq(), now, reason))
 
     def _refuse(self, r: _Remote, message: str, now: int, out: list[Action]) -> None:
+        if self.established:
+            # A restarted member with other parameters: refuse it (our HELLO, so it can name
+            # the difference, then BYE), but keep running with everyone else, and accept it
+            # later if it comes back with matching parameters.
+            out.append(self._hello(r.peer, now))
+            out.append(self._bye(r.peer, now, ByeReason.CONFIG_MISMATCH))
+            out.append(Refused(r.peer, f"rejoin refused: {message}"))
+            return
         if r.refused:
             return
         r.refused = True
@@ -283,6 +293,10 @@ class Session:
             if p.session != c.session_id:
                 return [Dropped("wrong_session")]
             reason = p.reason.name.lower()
+            if self.established and p.reason == ByeReason.CONFIG_MISMATCH:
+                # a restarted incarnation refusing our parameters: it never joined, the
+                # member's old links are still ours to keep (faded by the watchdog)
+                return out
             if r.left is None:
                 r.left = reason
                 if not self.established and p.reason != ByeReason.NORMAL and not r.refused:
@@ -299,10 +313,18 @@ class Session:
         if mismatch is not None:
             self._refuse(r, mismatch, now, out)
             return out
+        if p.start_time_ns and p.sender != c.leader and not self.established:
+            r.running_start_ns = p.start_time_ns  # only a running member advertises one
         if isinstance(p, HelloPacket):
             out.append(self._ack(p, now))
             if p.sender == c.leader and p.start_time_ns:
                 self.leader_start_ns = p.start_time_ns
+            if self.established and not p.start_time_ns and self.start_ns is not None \
+                    and now > self.start_ns:
+                # a member (re)starting while we run: it learns our start from the ACKs
+                if r.left is not None or r.stale:
+                    r.left = None
+                r.rejoins += 1
         else:
             r.agreed = True
             if len(r.samples) < 64:
@@ -356,9 +378,17 @@ class Session:
         if self.is_leader:
             if not all(len(r.samples) >= c.rounds for r in self.remotes.values()):
                 return []
-            rtt_max = max(r.best.rtt_ns for r in self.remotes.values() if r.best is not None)
-            self.start_ns = now + max(c.start_lead_ns, 2 * rtt_max + 100_000_000)
-            out: list[Action] = [self._hello(r, now) for r in c.remotes]
+            running = [r for r in self.remotes.values() if r.running_start_ns]
+            if running:
+                # the session already runs without us (we restarted): adopt its start, so
+                # that our step n is everyone's step n
+                r0 = running[0]
+                self.start_ns = round(r0.running_start_ns - self.offset_ns(r0.peer))
+                out: list[Action] = []
+            else:
+                rtt_max = max(r.best.rtt_ns for r in self.remotes.values() if r.best is not None)
+                self.start_ns = now + max(c.start_lead_ns, 2 * rtt_max + 100_000_000)
+                out = [self._hello(r, now) for r in c.remotes]
         else:
             lead = self.remotes[c.leader]
             if self.leader_start_ns is None or len(lead.samples) < c.rounds:
@@ -387,5 +417,6 @@ class Session:
             "round_trips": {str(p): len(r.samples) for p, r in self.remotes.items()},
             "stale": sorted(p for p, r in self.remotes.items() if r.stale),
             "left": {str(p): r.left for p, r in self.remotes.items() if r.left is not None},
+            "rejoin_hellos": {str(p): r.rejoins for p, r in self.remotes.items() if r.rejoins},
             "failed": self.failed,
         }

@@ -187,6 +187,14 @@ class Watchdog:
         st.stale = False
         st.ramp = Ramp(now_ns, st.ramp.at(now_ns), 1.0, self._fade, self._cos)
 
+    def fade_in(self, now_ns: int) -> None:
+        """Start every link at gain 0 and ramp it to 1 (joining a session already running:
+        the others' waves describe a state this site never shared, so couple in gently)."""
+        for st in self._peers.values():
+            st.last_heard = max(st.last_heard, now_ns)
+            st.stale = False
+            st.ramp = Ramp(now_ns, 0.0, 1.0, self._fade, self._cos)
+
     def ramp(self, peer: int) -> Ramp:
         """The current ramp of `peer` (immutable; evaluate with `.at(t)` on any thread)."""
         return self._peers[peer].ramp

@@ -23,7 +23,9 @@ def test_defaults_of_a_bare_peer() -> None:
 
 def test_toml_round_trip(tmp_path: Path) -> None:
     f = tmp_path / "peer.toml"
-    f.write_text('peer = 2\npacket-rate = 64\nscheme = "reference"\n[remotes]\n1 = "10.0.0.1:9001"\n'
+    # a remote on another host needs an explicit wider listen address
+    f.write_text('peer = 2\npacket-rate = 64\nscheme = "reference"\nlisten = "0.0.0.0:9002"\n'
+                 '[remotes]\n1 = "10.0.0.1:9001"\n'
                  '[params]\nb = 25.0\n')
     cfg = PeerConfig(**load_toml(f))
     assert cfg.packet_rate == 64 and cfg.scheme == "reference"

@@ -18,9 +18,10 @@ def _cfg(peer: int, remote: int, control: ControlParams | None = None) -> Sessio
                          params_hash=params_hash(c, PhysicalParams()))
 
 
-def _wave(session: int = 3, sender: int = 2, receiver: int = 1, dof: int = 1) -> bytes:
+def _wave(session: int = 3, sender: int = 2, receiver: int = 1, dof: int = 1,
+          seq: int = 0) -> bytes:
     ch = ChannelSample(0, (0.1,) * dof, (0.2,) * dof, (0.3,) * dof)
-    s = WaveSample(sender, receiver, 0, 0, (ch,))
+    s = WaveSample(sender, receiver, seq, 0, (ch,))
     return encode(WavePacket.from_sample(s, session=session, timestamp_ns=1))
 
 
@@ -36,12 +37,18 @@ async def test_bad_datagrams_are_counted_by_reason() -> None:
     node.on_datagram(_wave(receiver=7), ("mem", 9), 1)
     node.on_datagram(_wave(dof=2), ("mem", 9), 1)
     assert len(node.inbox) == 0
-    assert dict(node.rejected) == {"too_short": 1, "bad_checksum": 1, "wrong_session": 1,
-                                   "not_member": 1, "wrong_receiver": 1, "bad_dof": 1}
+    # counted by the admission gate under its labels
+    assert node.packet_stats()["rejected"] == {
+        "too_short": 1, "bad_checksum": 1, "wrong_session": 1, "unknown_sender": 1,
+        "wrong_receiver": 1, "wrong_dof": 1}
     node.on_datagram(_wave(), ("mem", 9), 1)
     assert len(node.inbox) == 1 and node.received == 1
+    node.on_datagram(_wave(), ("mem", 9), 2)  # the same packet again: a replay
+    assert node.packet_stats()["rejected"]["replay_duplicate"] == 1
+    node.on_datagram(_wave(seq=1), ("mem", 10), 3)  # member 2 is pinned to ("mem", 9) now
+    assert node.packet_stats()["rejected"]["source_mismatch"] == 1
     node.accepting = False
-    node.on_datagram(_wave(), ("mem", 9), 1)
+    node.on_datagram(_wave(seq=2), ("mem", 9), 4)
     assert node.rejected["not_running"] == 1
     t.close()
 
