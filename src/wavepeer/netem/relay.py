@@ -27,15 +27,14 @@ from dataclasses import asdict, dataclass, field
 from types import TracebackType
 from typing import Any, Self
 
-import structlog
-
 from wavepeer.errors import ConfigError, TransportError
+from wavepeer.logs import get_logger
 from wavepeer.netem.model import NetemModel, derive_seed, flip_bit
 from wavepeer.netem.spec import NetemSpec
 from wavepeer.netem.timing import DEFAULT_SPIN_NS, DelayRecorder, configure_realtime_thread
 from wavepeer.transport.base import Address, format_address, parse_address
 
-_log = structlog.get_logger("wavepeer.netem.relay")
+_log = get_logger("wavepeer.netem.relay")
 
 DEFAULT_ROUTES: tuple[tuple[str, str], ...] = (
     ("127.0.0.1:9101", "127.0.0.1:9002"),

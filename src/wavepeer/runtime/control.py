@@ -16,10 +16,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
-import structlog
-
 from wavepeer.core.samples import WaveSample
 from wavepeer.core.world import PeerWorld
+from wavepeer.logs import get_logger
 from wavepeer.netem.timing import DelayRecorder
 from wavepeer.runtime.clock import (
     DeadlineTimer,
@@ -35,7 +34,7 @@ from wavepeer.runtime.clock import (
 from wavepeer.runtime.spsc import SpscQueue
 from wavepeer.runtime.watchdog import GainFollower
 
-_log = structlog.get_logger("wavepeer.runtime.control")
+_log = get_logger("wavepeer.runtime.control")
 
 MAX_AGE_STEPS = 4096
 

@@ -12,14 +12,13 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-import structlog
-
+from wavepeer.logs import get_logger
 from wavepeer.runtime.watchdog import GainFollower, Watchdog, WatchdogConfig, WatchdogEvent
 from wavepeer.security.gate import Admitted, Gate, GateLimits
 from wavepeer.transport.base import Address
 from wavepeer.wire import Packet, WavePacket
 
-_log = structlog.get_logger("wavepeer.runtime.guard")
+_log = get_logger("wavepeer.runtime.guard")
 
 
 def rss_kb() -> int:

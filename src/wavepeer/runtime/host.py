@@ -27,6 +27,7 @@ from wavepeer.core.params import ControlParams, PhysicalParams
 from wavepeer.core.scenes import build_worlds, human_force
 from wavepeer.core.world import PeerWorld, WorldSpec
 from wavepeer.errors import SessionError
+from wavepeer.logs import get_logger
 from wavepeer.netem.timing import DelayRecorder
 from wavepeer.runtime.control import ControlLoop, Inbound, LocalWorld, Outbound, Snapshot
 from wavepeer.runtime.guard import NodeGuard
@@ -49,7 +50,7 @@ from wavepeer.sim.runner import AXES, Traces, _link_energy_columns, _state_colum
 from wavepeer.transport.base import Address, DatagramTransport
 from wavepeer.wire import WavePacket, encode, params_digest, rtt_from_echo
 
-_log = structlog.get_logger("wavepeer.runtime")
+_log = get_logger("wavepeer.runtime")
 
 MAX_HOLD_NS = 2**32 - 1
 TICK_S = 0.01

@@ -25,9 +25,8 @@ from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 from typing import Final, NamedTuple
 
-import structlog
-
 from wavepeer.errors import ConfigError, DecodeError
+from wavepeer.logs import get_logger
 from wavepeer.security.keys import check_key
 from wavepeer.security.replay import DEFAULT_WINDOW, ReplayWindow, Verdict
 from wavepeer.wire import (
@@ -58,7 +57,7 @@ __all__ = [
 Address = tuple[str, int]
 """A datagram source (host, port), the shape `wavepeer.transport.base.Address` has."""
 
-_log = structlog.get_logger("wavepeer.security.gate")
+_log = get_logger("wavepeer.security.gate")
 
 _WAVE_FIXED: Final = 10  # step u64, dof u8, n_channels u8
 _HELLO_ACK_PAYLOAD: Final = 73

@@ -14,9 +14,8 @@ from dataclasses import asdict, dataclass
 from types import TracebackType
 from typing import ClassVar, Self
 
-import structlog
-
 from wavepeer.errors import TransportError
+from wavepeer.logs import get_logger
 
 Address = tuple[str, int]
 """A datagram address: (host, port). Fake transports use any string host."""
@@ -24,7 +23,7 @@ Address = tuple[str, int]
 DatagramHandler = Callable[[bytes, Address, int], None]
 """Receive callback: (data, source address, receive time in ns of `time.monotonic_ns`)."""
 
-_log = structlog.get_logger("wavepeer.transport")
+_log = get_logger("wavepeer.transport")
 
 
 @dataclass(slots=True)

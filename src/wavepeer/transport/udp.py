@@ -14,15 +14,14 @@ import socket
 import time
 from collections.abc import Callable
 
-import structlog
-
 from wavepeer.errors import TransportError
+from wavepeer.logs import get_logger
 from wavepeer.transport.base import Address, DatagramTransport, parse_address
 from wavepeer.transport.loop import install_best_loop, loop_name, new_event_loop, run
 
 __all__ = ["UdpTransport", "install_best_loop", "loop_name", "new_event_loop", "run"]
 
-_log = structlog.get_logger("wavepeer.transport.udp")
+_log = get_logger("wavepeer.transport.udp")
 
 
 def _is_ip_literal(host: str) -> bool:

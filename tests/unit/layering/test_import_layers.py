@@ -15,7 +15,7 @@ SRC = Path(__file__).resolve().parents[3] / "src" / "wavepeer"
 
 # layer of each subpackage/module (higher may import lower, never the reverse)
 LAYER = {
-    "errors": 0,
+    "errors": 0, "logs": 0,
     "core": 1,
     "wire": 2, "netem.model": 2, "netem.spec": 2, "netem.units": 2, "security": 2,
     "transport": 3, "netem.relay": 3, "netem.timing": 3, "sim": 3,
