@@ -199,7 +199,6 @@ class DeadlineTimer:
         return n
 
 
-_PR_SET_TIMERSLACK = 29
 
 
 def tune_thread(*, fifo_priority: int | None, timer_slack_ns: int = 1) -> str:
