@@ -218,6 +218,8 @@ class PeerWorld:
         for ep in self.endpoints:
             self._out_by_remote.setdefault(ep.spec.remote, []).append(ep)
         self._seq: dict[int, int] = dict.fromkeys(self._out_by_remote, 0)
+        # per remote: packets it sent before this step predate a resync and are ignored
+        self._floor: dict[int, int] = {}
         self.contacts = spec.contacts
         self.contact_force: list[Any] = [zero] * len(spec.contacts)  # normal force magnitude
         self.penetration: list[Any] = [zero] * len(spec.contacts)
@@ -253,6 +255,9 @@ class PeerWorld:
         channel backwards (zero-order hold of the newest).
         """
         took = False
+        floor = self._floor.get(sample.sender)
+        if floor is not None and sample.step < floor:
+            return False  # the remote's integrals before a resync are on the old baseline
         for ch in sample.channels:
             ep = self._by_remote_channel.get((sample.sender, ch.channel))
             if ep is None:
@@ -584,6 +589,90 @@ class PeerWorld:
                 found = True
         if not found:
             raise ConfigError(f"peer {self.peer} has no link to peer {remote}")
+
+    def resync_links(self, remote: int, step: int) -> None:
+        """Relax every endpoint toward `remote` at the bodies' current positions.
+
+        Why: after a peer restarts, the wave integrals and momenta at the two ends of its
+        links are on different baselines (its own start from 0, ours carry the old totals),
+        so the coupling would pull the copies together with a force step and, under
+        `passive`, our spent energy budget would mute the link. Both ends call this at an
+        agreed session `step`: x0 is re-based to the body's position, p, U/E accumulators,
+        receive and passive state go to zero, and packets `remote` sent before `step` are
+        ignored from now on. The position part of the coupling is then exactly 0, and under
+        `hold` the damping part too (under `passive` the body's own velocity is damped
+        until the remote's first re-based packet). Lists are zeroed in place (the
+        compiled kernel holds them); x0 is a kernel literal, so the kernel is regenerated.
+        """
+        eps = [ep for ep in self.endpoints if ep.spec.remote == remote]
+        if not eps:
+            raise ConfigError(f"peer {self.peer} has no link to peer {remote}")
+        zero = self._zero
+        batched = self.batch is not None
+        for ep in eps:
+            x0: tuple[Any, ...] = tuple(x + 0.0 for x in self.X[ep.body])  # a copy (arrays too)
+            ep.x0 = x0
+            for lst in (ep.p, ep.F, ep.u_out, ep.U_out, ep.E_in, ep.E_out, ep.U_rel, ep.E_rel, ep.rate):
+                for a in range(self.dof):
+                    lst[a] = zero + 0.0
+            # rebound every step by the kernel and by deliver: fresh lists are fine
+            # hold: a pd end hears a remote moving with its body, so the damping term
+            # B (v - u_in s) is 0 too until the remote's first re-based packet
+            ep.u_pkt = [self.V[ep.body][a] / ep.s + 0.0 if ep.kind != "velocity" and not self.passive
+                        else zero for a in range(self.dof)]
+            ep.U_pkt = [zero] * self.dof
+            ep.E_pkt = [zero] * self.dof
+            ep.u_in = [zero] * self.dof
+            ep.U_in = [zero] * self.dof
+            ep.fresh = False if not batched else np.zeros(self.batch, bool)
+            ep.steps_left = 0 if not batched else np.zeros(self.batch, np.int64)
+        self._floor[remote] = int(step)
+        if self.kernel == "compiled":
+            self._kernel, self._state_values, self._step_values = compile_world(self)
+            setattr(self, "step", self._kernel)  # noqa: B010
+            setattr(self, "state_values", self._state_values)  # noqa: B010
+            setattr(self, "step_values", self._step_values)  # noqa: B010
+
+    def resync_floor(self, remote: int) -> int | None:
+        """The step before which packets from `remote` are ignored (None: never resynced)."""
+        return self._floor.get(remote)
+
+    def shared_state(self) -> dict[str, tuple[tuple[float, ...], tuple[float, ...]]]:
+        """What a rejoining peer adopts: (position, velocity) by role, floats.
+
+        Roles are "object" (this site's object copy) and "user<j>" (our own device for j =
+        this peer, our proxy of peer j's device otherwise). Float path only.
+        """
+        out: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {}
+        for i, body in enumerate(self.spec.bodies):
+            role = "object" if body.kind == "object" else f"user{body.owner}"
+            out[role] = (tuple(float(v) for v in self.X[i]), tuple(float(v) for v in self.V[i]))
+        return out
+
+    def adopt(self, state: dict[str, tuple[tuple[float, ...], tuple[float, ...]]]) -> list[str]:
+        """Move our object copy and proxies to a running peer's `shared_state`, in place.
+
+        Our own device is never moved (it is the user's hand); a role the state lacks is
+        left alone. Returns the names of the bodies moved. Call `resync_links` afterwards:
+        the links' baselines must be re-based at the new positions.
+        """
+        moved: list[str] = []
+        for i, body in enumerate(self.spec.bodies):
+            if body.kind == "device":
+                continue
+            role = "object" if body.kind == "object" else f"user{body.owner}"
+            got = state.get(role)
+            if got is None:
+                continue
+            x, v = got
+            if len(x) != self.dof or len(v) != self.dof or not all(
+                    math.isfinite(c) for c in (*x, *v)):
+                raise ConfigError(f"state for {role} must be {self.dof} finite values")
+            for a in range(self.dof):
+                self.X[i][a] = self._zero + float(x[a])
+                self.V[i][a] = self._zero + float(v[a])
+            moved.append(body.name)
+        return moved
 
     def link_gain(self, remote: int) -> float:
         """The current gain of the links to `remote` (see `set_link_gain`)."""
