@@ -649,16 +649,20 @@ class PeerWorld:
             out[role] = (tuple(float(v) for v in self.X[i]), tuple(float(v) for v in self.V[i]))
         return out
 
-    def adopt(self, state: dict[str, tuple[tuple[float, ...], tuple[float, ...]]]) -> list[str]:
+    def adopt(self, state: dict[str, tuple[tuple[float, ...], tuple[float, ...]]],
+              device: bool = False) -> list[str]:
         """Move our object copy and proxies to a running peer's `shared_state`, in place.
 
-        Our own device is never moved (it is the user's hand); a role the state lacks is
-        left alone. Returns the names of the bodies moved. Call `resync_links` afterwards:
-        the links' baselines must be re-based at the new positions.
+        Our own device moves only with `device=True`: a physical device is the user's hand
+        and cannot be moved (the links then hold the offset to the other copies); a
+        simulated one (the live runs' constant-force model) may start where the others'
+        proxies of it are. A role the state lacks is left alone. Returns the names of the
+        bodies moved. Call `resync_links` afterwards: the baselines must be re-based at
+        the new positions.
         """
         moved: list[str] = []
         for i, body in enumerate(self.spec.bodies):
-            if body.kind == "device":
+            if body.kind == "device" and not device:
                 continue
             role = "object" if body.kind == "object" else f"user{body.owner}"
             got = state.get(role)

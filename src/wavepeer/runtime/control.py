@@ -12,12 +12,14 @@ from __future__ import annotations
 import gc
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 from wavepeer.core.samples import WaveSample
 from wavepeer.core.world import PeerWorld
+from wavepeer.errors import ConfigError
 from wavepeer.logs import get_logger
 from wavepeer.netem.timing import DelayRecorder
 from wavepeer.runtime.clock import (
@@ -65,6 +67,16 @@ class Snapshot(NamedTuple):
     rendered: tuple[float, ...]
 
 
+class Resynced(NamedTuple):
+    """The control thread re-based its links to `remote` before step `step`; `state` is
+    `PeerWorld.shared_state()` then, `clamp_steps` the world's clamp count then."""
+
+    remote: int
+    step: int
+    state: dict[str, tuple[tuple[float, ...], tuple[float, ...]]]
+    clamp_steps: int
+
+
 @dataclass
 class LocalWorld:
     """One peer's world inside a control thread, with its inbox and recording."""
@@ -81,6 +93,10 @@ class LocalWorld:
     transit: DelayRecorder = field(default_factory=lambda: DelayRecorder(1 << 16))
     snapshot: Snapshot | None = None
     gains: GainFollower | None = None  # the watchdog's link-gain ramps, applied every tick
+    # rejoin resync hand-off (deque append/popleft are atomic): remotes to re-base links to
+    # at the next tick (event loop -> control), and what was done (control -> event loop)
+    resync_in: deque[int] = field(default_factory=deque)
+    resync_out: deque[Resynced] = field(default_factory=deque)
 
     @property
     def peer(self) -> int:
@@ -111,6 +127,23 @@ def _snapshot(w: PeerWorld, n: int, dt: float) -> Snapshot:
         tuple((nm, tuple(float(v) for v in x)) for nm, x in zip(names, w.V, strict=True)),
         tuple(float(v) for v in w.rendered),
     )
+
+
+def _resync(lw: LocalWorld, n: int) -> None:
+    """Re-base the links to each requesting remote before step n (control thread only).
+
+    The kernel is regenerated for the new x0 (a few ms, once per rejoin: the timer catches
+    the tick up). A remote without links here is skipped, never an exception in the loop.
+    """
+    w = lw.world
+    while lw.resync_in:
+        remote = lw.resync_in.popleft()
+        try:
+            w.resync_links(remote, n)
+        except ConfigError as err:
+            _log.warning("resync skipped", peer=w.peer, remote=remote, error=str(err))
+            continue
+        lw.resync_out.append(Resynced(remote, n, w.shared_state(), int(w.clamp_steps)))
 
 
 class ControlLoop:
@@ -156,6 +189,7 @@ class ControlLoop:
         self.sched = "SCHED_OTHER"
         self.steps = 0  # steps actually run
         self.last_step = -1
+        self.first_step = -1
         self.step_cost = PeriodStats()  # time spent in the tick's work (same histogram)
         self.cpu_ns = 0
         self.wall_ns = 0
@@ -220,11 +254,17 @@ class ControlLoop:
             if n >= N:
                 break
             t_wake = now()
+            sent = False
+            if last < 0:
+                self.first_step = n  # recorded row k is step first_step + k
             # A step takes what arrived by its scheduled time, not by when it ran: a late or
             # caught-up tick sees the same packets it would have seen on time.
             due = timer.deadline(n)
             for lw in worlds:
                 w = lw.world
+                if lw.resync_in:  # a restarted peer asked to rejoin: before this step's packets
+                    _resync(lw, n)
+                    sent = True
                 box = lw.inbox
                 while box:
                     head = box.peek()
@@ -250,7 +290,6 @@ class ControlLoop:
                             rows.append(rows[-1])
                             lw.step_rows.append(lw.step_rows[-1])
                     rows.append(w.state_values())
-            sent = False
             for lw in worlds:
                 w = lw.world
                 out = w.step(n, lw.human)

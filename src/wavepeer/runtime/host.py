@@ -29,7 +29,7 @@ from wavepeer.core.world import PeerWorld, WorldSpec
 from wavepeer.errors import SessionError
 from wavepeer.logs import get_logger
 from wavepeer.netem.timing import DelayRecorder
-from wavepeer.runtime.control import ControlLoop, Inbound, LocalWorld, Outbound, Snapshot
+from wavepeer.runtime.control import ControlLoop, Inbound, LocalWorld, Outbound, Resynced, Snapshot
 from wavepeer.runtime.guard import NodeGuard
 from wavepeer.runtime.session import (
     Action,
@@ -48,12 +48,32 @@ from wavepeer.runtime.spsc import LoopWaker, SpscQueue
 from wavepeer.runtime.watchdog import WatchdogConfig
 from wavepeer.sim.runner import AXES, Traces, _link_energy_columns, _state_columns, _step_columns
 from wavepeer.transport.base import Address, DatagramTransport
-from wavepeer.wire import WavePacket, encode, params_digest, rtt_from_echo
+from wavepeer.wire import BodyState, StatePacket, WavePacket, encode, params_digest, rtt_from_echo
 
 _log = get_logger("wavepeer.runtime")
 
 MAX_HOLD_NS = 2**32 - 1
 TICK_S = 0.01
+RESYNC_WAIT_S = 1.0  # a rejoining peer waits this long for the running peers' STATE
+RESYNC_RETRY_S = 0.05
+RESYNC_WINDOW_S = 0.6  # the stats' look at the rendered force after a resync: fade + 0.3 s
+
+SharedState = dict[str, tuple[tuple[float, ...], tuple[float, ...]]]
+
+
+def state_bodies(state: SharedState) -> tuple[BodyState, ...]:
+    """`PeerWorld.shared_state()` as STATE bodies: role 0 the object, j user j."""
+    out = []
+    for name, (x, v) in state.items():
+        role = 0 if name == "object" else int(name.removeprefix("user"))
+        out.append(BodyState(role, x, v))
+    return tuple(sorted(out))
+
+
+def bodies_state(bodies: Sequence[BodyState], ahead_s: float = 0.0) -> SharedState:
+    """STATE bodies back to a shared state, each position moved on by v * `ahead_s`."""
+    return {("object" if b.role == 0 else f"user{b.role}"):
+            (tuple(x + v * ahead_s for x, v in zip(b.x, b.v, strict=True)), b.v) for b in bodies}
 
 
 def seq_epoch() -> int:
@@ -140,6 +160,15 @@ class PeerNode:
                                roam=roam,
                                watchdog=watchdog)
         self._alias = dict(source_alias or {})
+        # rejoin resync: as a running peer (requests served, last STATE sent per remote) and
+        # as a rejoining one (STATE replies received while waiting to start)
+        self.lw: LocalWorld | None = None
+        self.resync_served: dict[int, int] = {}
+        self.resync_sent: dict[int, StatePacket] = {}
+        self.resync_requests: Counter[int] = Counter()
+        self.resync_log: dict[int, dict[str, Any]] = {}
+        self.want_state = False
+        self.state_got: dict[int, tuple[StatePacket, int]] = {}
         epoch = seq_epoch()
         self._tx_seq = dict.fromkeys(cfg.remotes, epoch)
         transport.on_datagram = self.on_datagram
@@ -154,7 +183,48 @@ class PeerNode:
         if isinstance(p, WavePacket):
             self._on_wave(p, t_ns)
             return
+        if isinstance(p, StatePacket):
+            self._on_state(p, t_ns)
+            return
         self.perform(self.session.handle(p, t_ns))
+
+    def _on_state(self, p: StatePacket, t_ns: int) -> None:
+        """A STATE request (no bodies) from a restarted member, or the reply we wait for.
+
+        A request is served once per incarnation (its `step` is the incarnation's joined
+        step): the control thread re-bases the links at its next tick and the flush sends
+        the snapshot; a repeated request of the same incarnation gets the same STATE again.
+        """
+        if not p.bodies:
+            lw = self.lw
+            if not self.accepting or lw is None:
+                self.rejected["state_not_running"] += 1
+                return
+            self.resync_requests[p.sender] += 1
+            if self.resync_served.get(p.sender) == p.step:
+                sent = self.resync_sent.get(p.sender)
+                if sent is not None:  # our STATE was lost: the same again
+                    self.perform([Send(p.sender, sent._replace(timestamp_ns=time.monotonic_ns()))])
+                return
+            self.resync_served[p.sender] = p.step
+            self.resync_sent.pop(p.sender, None)
+            lw.resync_in.append(p.sender)
+            return
+        if not self.want_state or p.sender in self.state_got:
+            self.rejected["state_unexpected"] += 1
+            return
+        self.state_got[p.sender] = (p, t_ns)
+
+    def send_resynced(self, r: Resynced) -> None:
+        """Event loop: send the snapshot the control thread took when it re-based links."""
+        pkt = StatePacket(self.cfg.session_id, self.peer, r.remote, 0, time.monotonic_ns(), r.step,
+                          self.dof, state_bodies(r.state))
+        self.resync_sent[r.remote] = pkt
+        self.resync_log[r.remote] = {"step": r.step, "clamp_steps_before": r.clamp_steps,
+                                     "bodies": len(pkt.bodies)}
+        _log.warning("rejoin: links re-based, state sent", peer=self.peer, remote=r.remote, step=r.step)
+        self.events.append(f"peer {r.remote} resynchronised at step {r.step}")
+        self.perform([Send(r.remote, pkt)])
 
     def _on_wave(self, p: WavePacket, t_ns: int) -> None:
         # session, receiver, sender membership, source, replay, MAC and dof: checked by the gate
@@ -339,6 +409,7 @@ class LiveRun:
         self.ended_by = "duration"
         self._cpu0 = (time.monotonic_ns(), time.process_time_ns())
         self.joined_step: int | None = None  # set when joining a session already running
+        self.resync_wait_s: float | None = None
 
     @property
     def n_steps(self) -> int:
@@ -410,6 +481,10 @@ class LiveRun:
                 node = by_peer.get(item.sample.sender)
                 if node is not None:
                     node.send_wave(item)
+            for lw in self.worlds:
+                while lw.resync_out:
+                    done = lw.resync_out.popleft()
+                    by_peer[lw.peer].send_resynced(done)
 
         waker = LoopWaker(loop, flush)
         assert self.start_ns is not None
@@ -420,6 +495,7 @@ class LiveRun:
             self.worlds.append(LocalWorld(world, human_force(control, self.phys, spec.peer),
                                           node.inbox, record=t.record,
                                           gains=node.guard.follower(world.set_link_gain)))
+            node.lw = self.worlds[-1]
         ctl = ControlLoop(self.worlds, n_steps=self.n_steps, period_ns=control.dt_ns,
                           start_ns=self.start_ns, outbox=outbox, wake=waker.wake,
                           spin_ns=t.spin_ns, max_behind=t.max_behind, spin_yield=t.spin_yield,
@@ -428,9 +504,13 @@ class LiveRun:
         self.waker = waker
         late = time.monotonic_ns() - self.start_ns
         if late > 2 * control.dt_ns:
-            # Joining a session that already runs (this peer restarted): adopt its current
-            # step instead of racing through the missed ones, and fade every link in.
+            # Joining a session that already runs (this peer restarted): take the running
+            # peers' state and re-base the links with them, then adopt the session's
+            # current step instead of racing through the missed ones, and fade every link in.
+            await self._resync_before_join(late // control.dt_ns + 1)
+            late = time.monotonic_ns() - self.start_ns
             first = late // control.dt_ns + 1
+            self._adopt_states(int(first))
             ctl.timer.slot = first
             self.joined_step = int(first)
             for node in self.nodes:
@@ -451,6 +531,68 @@ class LiveRun:
         flush()
         if ctl.error is not None:
             raise SessionError(f"control thread failed: {ctl.error!r}") from ctl.error
+
+    async def _resync_before_join(self, step: int) -> None:
+        """Ask every running member for its STATE (retried; at most RESYNC_WAIT_S).
+
+        No wave is sent before the answer: every wave of this incarnation is then on the
+        re-based links. A member that does not answer is joined without a resync (warned).
+        """
+        t0 = time.monotonic_ns()
+        for node in self.nodes:
+            node.want_state = True
+        deadline = t0 + round(RESYNC_WAIT_S * 1e9)
+        while True:
+            now = time.monotonic_ns()
+            waiting = [(node, r) for node in self.nodes for r in node.cfg.remotes
+                       if r not in node.state_got and node.session.remotes[r].left is None]
+            if not waiting or now >= deadline:
+                break
+            for node, r in waiting:
+                node.perform([Send(r, StatePacket(node.cfg.session_id, node.peer, r, 0, now, step,
+                                                  node.dof, ()))])
+            # retry every RESYNC_RETRY_S, but notice an answer within a millisecond or two
+            retry = now + round(RESYNC_RETRY_S * 1e9)
+            while time.monotonic_ns() < min(retry, deadline) and any(
+                    r not in node.state_got for node, r in waiting):
+                await asyncio.sleep(0.001)
+        for node, r in ((n, r) for n in self.nodes for r in n.cfg.remotes if r not in n.state_got):
+            _log.warning("rejoin: no state from a running peer, joining without resync",
+                         peer=node.peer, remote=r)
+            node.events.append(f"no state from peer {r}: joined without resync")
+        for node in self.nodes:
+            node.want_state = False
+        self.resync_wait_s = (time.monotonic_ns() - t0) / 1e9
+
+    def _adopt_states(self, first: int) -> None:
+        """Adopt the received snapshots (moved on to step `first`) and re-base the links.
+
+        The lowest member id gives the object copy and proxies; each member gives its own
+        device (authoritative). The control thread has not started: no hand-off needed.
+        """
+        dt = self.control.dt
+        for lw, node in zip(self.worlds, self.nodes, strict=True):
+            w = lw.world
+            got = node.state_got
+            order = sorted(got, reverse=True)
+            adopted: set[str] = set()
+            for r in order:
+                pkt, _ = got[r]
+                adopted.update(w.adopt(bodies_state(pkt.bodies, (first - pkt.step) * dt), device=True))
+            for r in order:
+                pkt, _ = got[r]
+                own = [b for b in pkt.bodies if b.role == r]
+                adopted.update(w.adopt(bodies_state(own, (first - pkt.step) * dt)))
+            for r in order:
+                pkt, _ = got[r]
+                w.resync_links(r, pkt.step)
+                node.resync_log[r] = {"step": pkt.step, "adopted_at_step": first, "clamp_steps_before": 0,
+                                      "moved_on_steps": first - pkt.step, "bodies": len(pkt.bodies)}
+            if got:
+                _log.warning("rejoin: adopted the running session's state", peer=node.peer,
+                             bodies=sorted(adopted), from_peers=order)
+                node.events.append(f"adopted the state of peer(s) {sorted(got)} "
+                                   f"({', '.join(sorted(adopted))})")
 
     async def _goodbye(self) -> None:
         now = time.monotonic_ns()
@@ -494,10 +636,41 @@ class LiveRun:
         out["rss_kb"] = guard["rss_kb"]
         if "watchdog" in guard:
             out["watchdog"] = guard["watchdog"]
+        if node.resync_log or node.resync_requests:
+            out["resync"] = self._resync_stats(index)
         g = self.worlds[index].gains if index < len(self.worlds) else None
         if g is not None:
             out["gain"] = {"min": round(g.min_gain, 6), "max_change_per_step": round(g.max_change, 9),
                            "changes": g.changes}
+        return out
+
+    def _resync_stats(self, index: int) -> dict[str, Any]:
+        """Per remote: the resync step, and the largest rendered force and the clamp steps
+        from then on (what a rejoin without resync made bind)."""
+        node = self.nodes[index]
+        out: dict[str, Any] = {"wait_s": None if self.resync_wait_s is None else round(self.resync_wait_s, 3),
+                               "requests": {str(p): c for p, c in node.resync_requests.items()},
+                               "peers": {}}
+        lw = self.worlds[index] if index < len(self.worlds) else None
+        for r, entry in node.resync_log.items():
+            e = dict(entry)
+            if lw is not None and lw.record and lw.step_rows:
+                spec = lw.world.spec
+                nc = len(spec.contacts)
+                d = spec.dof
+                ctl = self.loop_thread
+                row0 = max(0, ctl.first_step) if ctl is not None else 0
+                k0 = max(0, e.get("adopted_at_step", e["step"]) - row0)
+                rows = lw.step_rows[k0:k0 + round(RESYNC_WINDOW_S * self.control.control_rate_hz)]
+                if len(rows) > 1:
+                    arr = np.asarray(rows, dtype=np.float64)[:, 2 * nc: 2 * nc + d]
+                    e["window_s"] = RESYNC_WINDOW_S
+                    e["first_recorded_step"] = row0
+                    e["rendered_max_n"] = round(float(np.sqrt((arr * arr).sum(axis=1)).max()), 4)
+                    e["rendered_max_change_n"] = round(float(np.abs(np.diff(arr, axis=0)).max()), 4)
+            if "clamp_steps_before" in e:
+                e["clamp_steps_after"] = int(lw.world.clamp_steps) - e["clamp_steps_before"] if lw else None
+            out["peers"][str(r)] = e
         return out
 
     def stats(self) -> dict[str, Any]:

@@ -39,6 +39,7 @@ from wavepeer.wire import (
     SUPPORTED_VERSIONS,
     DecodeReason,
     Packet,
+    StatePacket,
     WavePacket,
     decode,
 )
@@ -114,14 +115,17 @@ class Rejected(NamedTuple):
     reason: str
 
 
-def max_datagram_size(dof: int | None = None, channels: int | None = None, mac: bool = True) -> int:
+def max_datagram_size(dof: int | None = None, channels: int | None = None, mac: bool = True,
+                      state_bodies: int | None = None) -> int:
     """The largest valid datagram: a WAVE of `channels` channels of `dof` axes (defaults: the
-    protocol's 16 x 3) or a HELLO_ACK, whichever is larger, with or without the MAC."""
+    protocol's 16 x 3), a HELLO_ACK or a STATE of `state_bodies` bodies (default: none),
+    whichever is larger, with or without the MAC."""
     d = MAX_DOF if dof is None else dof
     n = MAX_CHANNELS if channels is None else channels
     tail = CRC_SIZE + (MAC_SIZE if mac else 0)
     wave = HEADER_SIZE + _WAVE_FIXED + n * (1 + 24 * d) + tail
-    return max(wave, HEADER_SIZE + _HELLO_ACK_PAYLOAD + tail)
+    state = HEADER_SIZE + _WAVE_FIXED + (state_bodies or 0) * (2 + 16 * d) + tail
+    return max(wave, state, HEADER_SIZE + _HELLO_ACK_PAYLOAD + tail)
 
 
 def _positive(name: str, value: float) -> None:
@@ -216,7 +220,8 @@ class Gate:
         self._max = (
             lim.max_datagram
             if lim.max_datagram is not None
-            else max_datagram_size(dof, n_chan, mac=key is not None)
+            # a STATE names at most the object and every member's device (ours included)
+            else max_datagram_size(dof, n_chan, mac=key is not None, state_bodies=len(peers) + 2)
         )
         self._min = HEADER_SIZE + CRC_SIZE + (MAC_SIZE if key is not None else 0)
         self._addr_of: dict[int, Address | None] = dict(peers)
@@ -360,6 +365,8 @@ class Gate:
             packet = decode(data, self._key)
         except DecodeError as exc:
             return self._reject(str(exc.reason), addr, now_ns)
+        if isinstance(packet, StatePacket) and self._dof is not None and packet.dof != self._dof:
+            return self._reject(RejectReason.WRONG_DOF, addr, now_ns)
         if isinstance(packet, WavePacket):
             if self._dof is not None and packet.dof != self._dof:
                 return self._reject(RejectReason.WRONG_DOF, addr, now_ns)

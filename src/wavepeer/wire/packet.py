@@ -74,6 +74,7 @@ class PacketKind(enum.IntEnum):
     HELLO = 2
     HELLO_ACK = 3
     BYE = 4
+    STATE = 5  # resynchronisation snapshot for a rejoining peer
 
 
 class Flag(enum.IntFlag):
@@ -90,6 +91,8 @@ _K_WAVE: Final = int(PacketKind.WAVE)
 _K_HELLO: Final = int(PacketKind.HELLO)
 _K_HELLO_ACK: Final = int(PacketKind.HELLO_ACK)
 _K_BYE: Final = int(PacketKind.BYE)
+_K_STATE: Final = int(PacketKind.STATE)
+MAX_STATE_BODIES: Final = 64
 
 
 class Scheme(enum.IntEnum):
@@ -301,7 +304,36 @@ class ByePacket(NamedTuple):
     hold_ns: int = 0
 
 
-Packet = WavePacket | HelloPacket | HelloAckPacket | ByePacket
+class BodyState(NamedTuple):
+    """One body of a STATE snapshot: `role` 0 is the object copy, j >= 1 user j's device."""
+
+    role: int
+    x: tuple[float, ...]
+    v: tuple[float, ...]
+
+
+class StatePacket(NamedTuple):
+    """What a running peer sends a restarted one so that it rejoins without a force step.
+
+    The sender re-based its links to the receiver at its control step `step` and took the
+    body states then; the receiver adopts them and re-bases its own links, and both ignore
+    the other's waves from before `step` (see docs/RELIABILITY.md). `bodies` are in
+    strictly ascending role order (one encoding per packet).
+    """
+
+    session: int
+    sender: int
+    receiver: int
+    seq: int
+    timestamp_ns: int
+    step: int
+    dof: int
+    bodies: tuple[BodyState, ...]
+    echo_seq: int | None = None
+    hold_ns: int = 0
+
+
+Packet = WavePacket | HelloPacket | HelloAckPacket | ByePacket | StatePacket
 
 # --------------------------------------------------------------------------- layouts
 
@@ -316,6 +348,7 @@ _WAVE_CH_OFFSET: Final = HEADER_SIZE + _WAVE_FIXED.size
 _HELLO: Final = struct.Struct("<HHBBBBBII32sQ")
 _HELLO_ACK: Final = struct.Struct("<HHBBBBBII32sQQQ")  # + hello_timestamp_ns, hello_received_ns
 _BYE: Final = struct.Struct("<B")
+_STATE_FIXED: Final = struct.Struct("<QBB")  # step, dof, n_bodies
 
 
 class _Layout(NamedTuple):
@@ -555,6 +588,49 @@ def _encode_bye(p: ByePacket, key: bytes | None) -> bytes:
     return _finish(body, key)
 
 
+def _state_body(dof: int) -> struct.Struct:
+    return struct.Struct("<H" + "d" * (2 * dof))
+
+
+def _encode_state(p: StatePacket, key: bytes | None) -> bytes:
+    dof = p.dof
+    if not isinstance(dof, int) or isinstance(dof, bool) or not 1 <= dof <= MAX_DOF:
+        raise EncodeError(f"dof must be 1..{MAX_DOF}, got {dof!r}")
+    if len(p.bodies) > MAX_STATE_BODIES:
+        raise EncodeError(f"at most {MAX_STATE_BODIES} bodies per STATE, got {len(p.bodies)}")
+    if p.sender == p.receiver:
+        raise EncodeError("sender and receiver must differ")
+    _check_int("step", p.step, 0, _U64)
+    bs = _state_body(dof)
+    parts: list[bytes] = []
+    prev = -1
+    for b in p.bodies:
+        _check_int("role", b.role, 0, _U16)
+        if b.role <= prev:
+            raise EncodeError(f"STATE roles must be strictly ascending, got {b.role} after {prev}")
+        prev = b.role
+        if len(b.x) != dof or len(b.v) != dof:
+            raise EncodeError(f"role {b.role}: x and v must each have dof={dof} entries")
+        try:
+            vals = [float(c) for c in (*b.x, *b.v)]
+        except (TypeError, ValueError) as exc:
+            raise EncodeError(f"body values must be real scalars: {exc}") from None
+        if not all(map(_isfinite, vals)):
+            raise EncodeError("body values must be finite (no NaN or infinity)")
+        parts.append(bs.pack(b.role, *vals))
+    flags, echo = _flags_echo(p.echo_seq, p.hold_ns, key)
+    payload = _STATE_FIXED.size + bs.size * len(p.bodies)
+    length = HEADER_SIZE + payload + CRC_SIZE + (0 if key is None else MAC_SIZE)
+    try:
+        head = _HEADER.pack(MAGIC, VERSION, _K_STATE, flags, length, p.session, p.sender,
+                            p.receiver, p.hold_ns, p.seq, p.timestamp_ns, echo)
+    except (struct.error, OverflowError, TypeError, ValueError) as exc:
+        _check_common(p)
+        raise EncodeError(f"cannot encode STATE packet: {exc}") from None
+    body = head + _STATE_FIXED.pack(p.step, dof, len(p.bodies)) + b"".join(parts)
+    return _finish(body, key)
+
+
 def encode(packet: Packet, key: bytes | None = None) -> bytes:
     """Serialise a packet; with `key`, append a keyed BLAKE2b-128 MAC before the CRC.
 
@@ -570,6 +646,8 @@ def encode(packet: Packet, key: bytes | None = None) -> bytes:
         return _encode_hello(packet, key)
     if isinstance(packet, ByePacket):
         return _encode_bye(packet, key)
+    if isinstance(packet, StatePacket):
+        return _encode_state(packet, key)
     raise EncodeError(f"not a wavepeer packet: {type(packet).__name__}")
 
 
@@ -666,6 +744,33 @@ def _decode_bye(data: bytes, end: int, common: tuple[Any, ...]) -> ByePacket:
     return ByePacket(session, sender, receiver, seq, ts, reason, echo, hold)
 
 
+def _decode_state(data: bytes, end: int, common: tuple[Any, ...]) -> StatePacket:
+    if end - HEADER_SIZE < _STATE_FIXED.size:
+        raise DecodeError(DecodeReason.PAYLOAD_SIZE, "STATE payload shorter than its fixed part")
+    step, dof, n = _STATE_FIXED.unpack_from(data, HEADER_SIZE)
+    if not 1 <= dof <= MAX_DOF:
+        raise DecodeError(DecodeReason.BAD_DOF, f"dof {dof} not in 1..{MAX_DOF}")
+    if n > MAX_STATE_BODIES:
+        raise DecodeError(DecodeReason.BAD_FIELD, f"{n} bodies > {MAX_STATE_BODIES}")
+    bs = _state_body(dof)
+    off = HEADER_SIZE + _STATE_FIXED.size
+    if end - off != bs.size * n:
+        raise DecodeError(DecodeReason.PAYLOAD_SIZE,
+                          f"{n} bodies of dof {dof} need {bs.size * n} bytes, got {end - off}")
+    bodies: list[BodyState] = []
+    prev = -1
+    for k in range(n):
+        role, *vals = bs.unpack_from(data, off + k * bs.size)
+        if not all(map(_isfinite, vals)):
+            raise DecodeError(DecodeReason.NON_FINITE, "NaN or infinity in a body state")
+        if role <= prev:
+            raise DecodeError(DecodeReason.BAD_FIELD, f"STATE role {role} after {prev}")
+        prev = role
+        bodies.append(BodyState(role, tuple(vals[:dof]), tuple(vals[dof:])))
+    session, sender, receiver, seq, ts, echo, hold = common
+    return StatePacket(session, sender, receiver, seq, ts, step, dof, tuple(bodies), echo, hold)
+
+
 _MIN_SIZE: Final = HEADER_SIZE + CRC_SIZE
 _MIN_SIZE_MAC: Final = _MIN_SIZE + MAC_SIZE
 _SUPPORTED_SET: Final = frozenset(SUPPORTED_VERSIONS)
@@ -731,6 +836,8 @@ def decode(data: bytes | bytearray | memoryview, key: bytes | None = None) -> Pa
         return _decode_hello(data, end, common, version, ack=True)
     if kind == _K_BYE:
         return _decode_bye(data, end, common)
+    if kind == _K_STATE:
+        return _decode_state(data, end, common)
     raise DecodeError(DecodeReason.UNKNOWN_KIND, f"kind {kind}")
 
 

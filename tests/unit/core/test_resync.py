@@ -130,6 +130,8 @@ def test_adopt_moves_the_object_copy_and_proxies_never_the_device() -> None:
     assert fresh.X[fresh.spec.body_index("RDP12")] == list(state["user1"][0])
     assert fresh.V[fresh.spec.body_index("O2")] == list(state["object"][1])
     assert fresh.X[fresh.spec.device] == dev_before
+    assert fresh.adopt(state, device=True) == ["D2", "O2", "RDP12"]
+    assert fresh.X[fresh.spec.device] == list(state["user2"][0])
     with pytest.raises(ConfigError):
         fresh.adopt({"object": ((float("nan"), 0.0), (0.0, 0.0))})
     with pytest.raises(ConfigError):
