@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import re
 import struct
+from pathlib import Path
 
 import pytest
 from wire_raw import KEY, raw_datagram
@@ -79,3 +81,8 @@ def test_bad_state_payloads_are_named(payload: bytes, reason: DecodeReason) -> N
 def test_encode_refuses_what_the_format_cannot_carry(bad: StatePacket) -> None:
     with pytest.raises(EncodeError):
         encode(bad)
+
+
+def test_vector_is_in_the_protocol_doc() -> None:
+    doc = Path(__file__).resolve().parents[3] / "docs" / "PROTOCOL.md"
+    assert STATE_HEX in re.sub(r"\s+", "", doc.read_text())
