@@ -365,8 +365,6 @@ class Gate:
             packet = decode(data, self._key)
         except DecodeError as exc:
             return self._reject(str(exc.reason), addr, now_ns)
-        if isinstance(packet, StatePacket) and self._dof is not None and packet.dof != self._dof:
-            return self._reject(RejectReason.WRONG_DOF, addr, now_ns)
         if isinstance(packet, WavePacket):
             if self._dof is not None and packet.dof != self._dof:
                 return self._reject(RejectReason.WRONG_DOF, addr, now_ns)
@@ -375,6 +373,8 @@ class Gate:
                 for ch in packet.channels:
                     if ch.channel not in chans:
                         return self._reject(RejectReason.UNEXPECTED_CHANNEL, addr, now_ns)
+        elif isinstance(packet, StatePacket) and self._dof is not None and packet.dof != self._dof:
+            return self._reject(RejectReason.WRONG_DOF, addr, now_ns)
         window.check_and_update(seq)
         if pinned != addr:
             self._pin(sender, pinned, addr, now_ns)
