@@ -60,24 +60,40 @@ def _check_resync(s1: dict[str, Any], s2: dict[str, Any]) -> dict[str, Any]:
     return r2
 
 
-def test_a_killed_peer_is_refused_on_mismatch_then_rejoins(tmp_path: Path) -> None:
+def _start_then_kill_peer2(tmp_path: Path, reconstruction: str, duration: str) -> tuple[
+        Proc, Proc, list[str], list[str], Path, Path]:
+    """A keyed two-peer session; peer 2 is SIGKILLed 1 s after it is established.
+
+    Returns peer 1, the dead peer 2, peer 2's command and the shared options (to start a new
+    incarnation with), and the two recordings' paths.
+    """
     key = tmp_path / "s.key"
     assert wavepeer("keygen", "--out", str(key), cwd=tmp_path).returncode == 0
     p1, p2 = free_ports(2)
-    common = ["--key-file", str(key), "--reconstruction", "hold", "--duration", "8s", "--json",
-              "--log-level", "info"]
+    common = ["--key-file", str(key), "--reconstruction", reconstruction, "--duration", duration,
+              "--json", "--log-level", "info"]
     rec1, rec2 = tmp_path / "r1.csv", tmp_path / "r2.csv"
     two = ["serve", "--peer", "2", "--listen", f"127.0.0.1:{p2}", "--remote", f"1=127.0.0.1:{p1}"]
     a = Proc(tmp_path, "p1", "serve", "--peer", "1", "--listen", f"127.0.0.1:{p1}",
              "--remote", f"2=127.0.0.1:{p2}", *common, "--record", str(rec1))
     b = Proc(tmp_path, "p2a", *two, *common)
-    procs = [a, b]
     try:
         a.wait_for("session established", 20)
         time.sleep(1.0)
         b.p.send_signal(signal.SIGKILL)
         b.p.wait(5)
         time.sleep(0.3)
+    except BaseException:
+        a.kill()
+        b.kill()
+        raise
+    return a, b, two, common, rec1, rec2
+
+
+def test_a_killed_peer_is_refused_on_mismatch_then_rejoins(tmp_path: Path) -> None:
+    a, b, two, common, rec1, rec2 = _start_then_kill_peer2(tmp_path, "hold", "8s")
+    procs = [a, b]
+    try:
         bad = Proc(tmp_path, "p2bad", *two, *common, "--packet-rate", "64")
         procs.append(bad)
         assert bad.finish(20) == 1, bad.stderr[-2000:]
@@ -119,23 +135,9 @@ def test_a_killed_peer_is_refused_on_mismatch_then_rejoins(tmp_path: Path) -> No
 
 def test_a_restarted_peer_resyncs_under_passive(tmp_path: Path) -> None:
     """Under `passive` the running peer's spent energy budget used to mute the rejoined link."""
-    key = tmp_path / "s.key"
-    assert wavepeer("keygen", "--out", str(key), cwd=tmp_path).returncode == 0
-    p1, p2 = free_ports(2)
-    common = ["--key-file", str(key), "--reconstruction", "passive", "--duration", "5s", "--json",
-              "--log-level", "info"]
-    rec1, rec2 = tmp_path / "r1.csv", tmp_path / "r2.csv"
-    two = ["serve", "--peer", "2", "--listen", f"127.0.0.1:{p2}", "--remote", f"1=127.0.0.1:{p1}"]
-    a = Proc(tmp_path, "p1", "serve", "--peer", "1", "--listen", f"127.0.0.1:{p1}",
-             "--remote", f"2=127.0.0.1:{p2}", *common, "--record", str(rec1))
-    b = Proc(tmp_path, "p2a", *two, *common)
+    a, b, two, common, rec1, rec2 = _start_then_kill_peer2(tmp_path, "passive", "5s")
     procs = [a, b]
     try:
-        a.wait_for("session established", 20)
-        time.sleep(1.0)
-        b.p.send_signal(signal.SIGKILL)
-        b.p.wait(5)
-        time.sleep(0.3)
         c = Proc(tmp_path, "p2c", *two, *common, "--record", str(rec2))
         procs.append(c)
         assert a.finish(40) == 0, a.stderr[-3000:]
