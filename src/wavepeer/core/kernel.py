@@ -431,8 +431,6 @@ def generate_source(world: PeerWorld) -> tuple[str, list[object]]:
             em(f"v{i}_{a} = v{i}_{a} + {DT} * ({Fi} - {bd} * v{i}_{a}) / {m}")
             em(f"V{i}[{a}] = v{i}_{a}")
             em(f"X{i}[{a}] = x{i}_{a} + {DT} * v{i}_{a}")
-    work = "w.human_work" + "".join(f" + h{a} * v{dv}_{a} * {DT}" for a in ax)
-    em(f"w.human_work = {work}")
     rows = ", ".join("[" + ", ".join(f"F{i}_{a}" if i in forced else "0.0" for a in ax) + "]"
                      for i in range(nb))
     em(f"w.F = [{rows}]")

@@ -226,7 +226,6 @@ class PeerWorld:
         self.rendered: list[Any] = [zero] * d  # force rendered to the device (after clamp)
         self.human: list[Any] = [zero] * d
         self.clamp_steps: Any = 0 if batch is None else np.zeros(batch, np.int64)
-        self.human_work: Any = zero
         self.dissipated: Any = zero
         self._next_k = 0
         self._next_packet = 0
@@ -403,7 +402,6 @@ class PeerWorld:
                                         tuple(ep.E_out)) for ep in eps),
                 ))
         # (6) integrate every body: semi-implicit Euler
-        work = self.human_work
         for i in range(len(X)):
             m = self.mass[i]
             bd = self.damp[i]
@@ -414,10 +412,6 @@ class PeerWorld:
                 vn = vi[a] + dt * (Fi[a] - bd * vi[a]) / m
                 vi[a] = vn
                 xi[a] = xi[a] + dt * vn
-        vdev = V[dev]
-        for a in range(d):
-            work = work + human[a] * vdev[a] * dt
-        self.human_work = work
         self.steps_done = n + 1
         return out
 

@@ -87,7 +87,6 @@ class RunOutput:
     traces: Traces
     steps: int
     clamp_steps: dict[int, Any]
-    human_work_j: dict[int, Any]
     packets: dict[str, int]
     stale_ignored: int
     non_finite: bool
@@ -166,7 +165,6 @@ def run_single(
     non_finite = any(w.has_non_finite() for w in worlds)
     return RunOutput(control, phys, specs, traces, N,
                      {w.peer: w.clamp_steps for w in worlds},
-                     {w.peer: w.human_work for w in worlds},
                      {"sent": sent, "delivered": delivered}, stale, non_finite)
 
 

@@ -85,8 +85,6 @@ def _assert_runs_identical(case: Case, steps: int) -> None:
         for col in a:
             assert np.array_equal(a[col], b[col], equal_nan=True), (case, col)
     assert gen.clamp_steps == comp.clamp_steps
-    assert gen.human_work_j == comp.human_work_j or (
-        all(math.isnan(v) for v in gen.human_work_j.values()))
     assert gen.packets == comp.packets
     assert gen.stale_ignored == comp.stale_ignored
     assert gen.non_finite == comp.non_finite
@@ -128,7 +126,7 @@ def test_unstable_runs_stay_identical_through_overflow() -> None:
 def _snapshot(w: PeerWorld) -> list[Any]:
     """Everything the generic step reads or writes, in a comparable form."""
     snap: list[Any] = [w.X, w.V, w.F, w.contact_force, w.penetration, w.rendered, w.human,
-                       w.clamp_steps, w.human_work, w.steps_done, w._next_k, w._next_packet,
+                       w.clamp_steps, w.steps_done, w._next_k, w._next_packet,
                        dict(w._seq)]
     for ep in w.endpoints:
         snap.append([getattr(ep, name) for name in (
